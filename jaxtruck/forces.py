@@ -1,0 +1,82 @@
+"""Force elements: gravity, suspension, anti-roll, fifth wheel, aerodynamic drag, rolling
+resistance and normal loads (`model.md` 2.6, 2.7).
+
+Plain functions of arrays: per station (tyre/suspension station, left before right), per axle
+group, or per body (tractor, trailer). Units: forces [N], moments [N m], angles [rad].
+Generalised forces are returned for the Euler-angle speeds of the body (`model.md` 2.4).
+"""
+
+import jax.numpy as jnp
+
+
+def gravity(m, g, x_G, hz, roll, pitch):
+    """Gravity on a sprung body, `model.md` 2.6(a): (Q_roll, Q_pitch) [N m].
+
+    With the CoG at body coordinates (x_G, 0, hz) from H (hz = h - h_H), its height above H is
+    z_G = -x_G sin(theta) + hz cos(phi) cos(theta); Q = -m g dz_G/dq gives the destabilising
+    roll term m g hz sin(phi) cos(theta) and the static pitch moment m g x_G.
+    """
+    cf, sf, ct, st = jnp.cos(roll), jnp.sin(roll), jnp.cos(pitch), jnp.sin(pitch)
+    return m * g * hz * sf * ct, m * g * (x_G * ct + hz * cf * st)
+
+
+def suspension_deflection(x, side, w, roll, pitch):
+    """Spring deflection relative to the static state, `model.md` 2.6(b):
+    dz = -x sin(theta) + s w/2 sin(phi) cos(theta) [m], and its partials (d dz/d phi,
+    d dz/d theta) [m/rad], which are also the levers of the spring force in the roll and pitch
+    rows."""
+    cf, sf, ct, st = jnp.cos(roll), jnp.sin(roll), jnp.cos(pitch), jnp.sin(pitch)
+    half = side * w / 2
+    dz = -x * st + half * sf * ct
+    return dz, half * cf * ct, -x * ct - half * sf * st
+
+
+def suspension_force(F0, k, c, dz, dz_rate):
+    """Spring-damper force on the sprung body, upward [N]: F_s = F_0 - k dz - c dz_rate."""
+    return F0 - k * dz - c * dz_rate
+
+
+def anti_roll(k_arb, roll):
+    """Auxiliary roll stiffness, `model.md` 2.6(c): Q_roll = -K_arb phi [N m]."""
+    return -k_arb * roll
+
+
+def fifth_wheel(k5, c5, roll, roll_rate):
+    """Fifth-wheel roll moment, `model.md` 2.6(d): T5 = k5 (phi_t - phi_s) + c5 (dphi_t -
+    dphi_s) [N m]; Q_roll,t -= T5, Q_roll,s += T5. Returned as (Q_roll,t, Q_roll,s). The plate is
+    free in yaw and pitch (open choice 5: linear law on phi_t - phi_s; default kept)."""
+    T5 = k5 * (roll[0] - roll[1]) + c5 * (roll_rate[0] - roll_rate[1])
+    return jnp.stack([-T5, T5])
+
+
+def aero_drag(rho, cdA, v_r):
+    """Longitudinal aerodynamic drag, `model.md` 2.6(f): F = -rho/2 c_D A_f v_r |v_r| [N] along
+    the unit's x axis (no wind)."""
+    return -0.5 * rho * cdA * v_r * jnp.abs(v_r)
+
+
+def rolling_resistance(c1, c2, vx_n, fz, v_sign):
+    """Rolling resistance along the wheel x axis [N]: -f_r F_z sgn(v_x,n), f_r = c1 + c2 v_x,n^2.
+
+    Open choice 4 (`model.md` 3.4): the speed in f_r is the wheel's own longitudinal speed
+    (default kept). sgn is smoothed as tanh(v / v_sign) (v_sign = 0.1 m/s), exactly 1 in float64
+    above about 2 m/s, so the force is continuous through standstill.
+    """
+    return -(c1 + c2 * vx_n**2) * fz * jnp.tanh(vx_n / v_sign)
+
+
+def normal_loads(F0, dF, side, w, b, k_arb_roll, h_rc, Fy_axle):
+    """Tyre normal loads per station [N], `model.md` 2.7 (open choice 6: longitudinal transfer
+    off, default kept).
+
+    F_z,n = max(0, F_0 + dF_sym + s (w/b) dF_anti - s K_arb phi / b - s h_rc F_y,axle / b),
+    where dF_sym and dF_anti are the symmetric and antisymmetric parts of the axle's spring-damper
+    force changes. All arguments are per station except `Fy_axle` (per station, the lateral force
+    of the station's axle in the unit frame) and `k_arb_roll` (K_arb phi of the station's axle).
+    The unclipped load is returned too: where it is negative the wheel has lifted off.
+    """
+    pair = dF.reshape(-1, 2)
+    sym = jnp.repeat(0.5 * (pair[:, 0] + pair[:, 1]), 2)
+    anti = jnp.repeat(0.5 * (pair[:, 0] - pair[:, 1]), 2)
+    fz = F0 + sym + side * (w / b) * anti - side * (k_arb_roll + h_rc * Fy_axle) / b
+    return jnp.maximum(fz, 0.0), fz

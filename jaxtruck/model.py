@@ -1,0 +1,460 @@
+"""The 8-DOF tractor-semitrailer: mass matrix, forcing, vector field, implicit residual, outputs.
+
+Equations of motion by Kane's method (`model.md` 2.5), in two formulations that must agree to
+round-off (tests check it):
+
+* `mass_and_forcing` (production): each sprung body's share of M_u and f_u is computed in its own
+  unsprung frame for both bodies at once (arrays over bodies and tyre stations), seeing only its
+  five generalised speeds, so no structural zero is ever multiplied. The vector field then solves
+  M_u u' = f_u by block elimination: the two bodies' 3x3 rotational blocks are decoupled given the
+  hitch acceleration, which leaves a 2x2 Schur complement.
+* `mass_and_forcing_ad` (the statement of the physics and the test oracle): velocities of every
+  point where a force acts, as plain world-frame functions of (q, u); partial velocities by
+  `jax.jacfwd`, bias accelerations by a JVP along q', conservative forces as the gradient of one
+  potential energy, dampers as the gradient of a Rayleigh dissipation function. Adding a body or a
+  force element is declaring it there.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import forces, kinematics as kin
+from .params import TRACTOR, TRAILER, TruckParams
+from .state import I_VX, I_VY, SL_ALPHA, SL_ANGLES, SL_POS, SL_RATES, state_names
+from .tyres import AbstractTyreModel, LinearTyre, wheel_velocity
+
+
+class Outputs(eqx.Module):
+    """Model outputs at one instant (`model.md` 2.9). Per-unit arrays are (tractor, trailer)."""
+
+    Fz: jax.Array  # normal load per tyre station [N]
+    Fy: jax.Array  # lateral tyre force per station, wheel axes [N]
+    LTR: jax.Array  # load-transfer ratio per unit [-], > 0 in a left turn, |LTR| = 1 lift-off
+    ay: jax.Array  # lateral acceleration of each unit's CoG, unsprung y axis [m/s^2]
+    articulation: jax.Array  # Gamma = yaw_t - yaw_s [rad]
+    hitch_x: jax.Array  # hitch ground position X_H [m]
+    hitch_y: jax.Array  # hitch ground position Y_H [m]
+    lift_off: jax.Array  # per station: 1.0 where the normal load has reached zero
+    low_speed: jax.Array  # 1.0 when a wheel's longitudinal speed is below v_min (regularised)
+
+
+def output_names(params: TruckParams) -> dict[str, tuple[str, ...]]:
+    """Flat names of every output column, keyed by the `Outputs` field."""
+    st = params.axles.station_names()
+    return {"Fz": tuple(f"Fz_{s}" for s in st), "Fy": tuple(f"Fy_{s}" for s in st),
+            "LTR": ("LTR_t", "LTR_s"), "ay": ("ay_t", "ay_s"), "articulation": ("articulation",),
+            "hitch_x": ("hitch_x",), "hitch_y": ("hitch_y",),
+            "lift_off": tuple(f"lift_off_{s}" for s in st), "low_speed": ("low_speed",)}
+
+
+OUTPUT_UNITS = {"Fz": "N", "Fy": "N", "LTR": "-", "ay": "m/s^2", "articulation": "rad",
+                "hitch_x": "m", "hitch_y": "m", "lift_off": "-", "low_speed": "-"}
+
+# generalised-speed indices (into the 8-vector u) seen by each body
+_BODY_SPEEDS = np.array([[0, 1, 2, 3, 4], [0, 1, 5, 6, 7]])
+
+
+class _Layout:
+    """Static per-station index arrays derived from the axle structure (NumPy, not traced)."""
+
+    def __init__(self, axles):
+        n = axles.n
+        unit = np.asarray(axles.unit)
+        self.body = np.repeat(unit, 2)  # station -> unit (0 tractor, 1 trailer)
+        self.side = np.tile([1.0, -1.0], n)  # +1 left, -1 right
+        self.steered = np.repeat(np.asarray(axles.steered, float), 2)
+        drv = np.repeat(np.asarray(axles.driven, float), 2)
+        self.drive_left = drv * (self.side > 0)
+        self.drive_right = drv * (self.side < 0)
+        # (2, n_stations) and (2, n_groups): sums of station / group quantities per body
+        self.S = np.stack([self.body == TRACTOR, self.body == TRAILER]).astype(float)
+        self.S_axle = np.stack([unit == TRACTOR, unit == TRAILER]).astype(float)
+
+    # elementwise forms (fusable by XLA) of gathers and per-body sums
+    def spread(self, v):
+        """Body quantity `(2,)` -> per station."""
+        return self.S[0] * v[0] + self.S[1] * v[1]
+
+    def spread_axles(self, v):
+        """Body quantity `(2,)` -> per axle group."""
+        return self.S_axle[0] * v[0] + self.S_axle[1] * v[1]
+
+    def sum(self, v):
+        """Per-station quantity -> sum per body `(2,)`."""
+        return jnp.sum(self.S * v, -1)
+
+
+def _body_params(params: TruckParams):
+    t, s = params.tractor, params.trailer
+    st = lambda name: jnp.stack([getattr(t, name), getattr(s, name)])
+    m, x_G, h = st("m"), st("x_G"), st("h")
+    Ixx, Iyy, Izz, Ixz = st("Ixx"), st("Iyy"), st("Izz"), st("Ixz")
+    z = jnp.zeros_like(Ixx)
+    inertia = jnp.stack([jnp.stack([Ixx, z, -Ixz], -1), jnp.stack([z, Iyy, z], -1),
+                         jnp.stack([-Ixz, z, Izz], -1)], -2)  # (2, 3, 3), sprung axes
+    return m, x_G, h - params.h_H, inertia, st("cdA"), st("x_a"), st("h_a") - params.h_H
+
+
+def _mv(A, x):
+    """A @ x over the last two / last axis, as broadcast-multiply-and-sum: XLA on CPU fuses
+    these, while tiny batched `dot` ops each become a separate, slow kernel."""
+    return jnp.sum(A * x[..., None, :], -1)
+
+
+def _tmv(A, x):
+    """A^T @ x (batched, fusable)."""
+    return jnp.sum(A * x[..., :, None], -2)
+
+
+def _mm(A, B):
+    """A @ B (batched, fusable)."""
+    return jnp.sum(A[..., :, :, None] * B[..., None, :, :], -2)
+
+
+def _tmm(A, B):
+    """A^T @ B (batched, fusable)."""
+    return jnp.sum(A[..., :, :, None] * B[..., :, None, :], -3)
+
+
+def _inv3_sym(D):
+    """Inverse of a batch of symmetric 3x3 matrices by the adjugate (elementwise, fusable)."""
+    a, b, c = D[..., 0, 0], D[..., 0, 1], D[..., 0, 2]
+    d, e, f = D[..., 1, 1], D[..., 1, 2], D[..., 2, 2]
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    E, F, I = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * A + b * B + c * C
+    return jnp.stack([jnp.stack([A, B, C], -1), jnp.stack([B, E, F], -1),
+                      jnp.stack([C, F, I], -1)], -2) / det[..., None, None]
+
+
+class _Eval(eqx.Module):
+    """Everything one evaluation of the model computes (shared by rhs, outputs, residual)."""
+
+    M_b: jax.Array  # (2, 5, 5) per-body mass matrices
+    f_b: jax.Array  # (2, 5) per-body forcing Q - h
+    V: jax.Array  # (2, 3, 5) CoG partial velocities, unit frames
+    a0: jax.Array  # (2, 3) CoG bias accelerations, unit frames
+    pos_dot: jax.Array
+    alpha_dot: jax.Array
+    slip_mass: jax.Array  # sigma / v_eff per station
+    fz: jax.Array
+    fz_raw: jax.Array
+    fy: jax.Array
+    vx_n: jax.Array
+
+
+class TractorSemitrailer(eqx.Module):
+    """The 8-DOF tractor-semitrailer of `model.md` 3.2 with any number of axle groups per unit.
+
+    **Arguments:**
+    - `tyre`: the tyre model (default the paper's `LinearTyre`).
+    - `v_min`: the slip-relaxation speed floor [m/s] (low-speed regularisation, see `LinearTyre`).
+    - `v_sign`: the speed scale [m/s] of the smooth sign in the rolling resistance.
+
+    The state is the flat vector of `jaxtruck.state` (`state_names(params.axles)`), the input the
+    vector `(delta_f [rad], kappa_left [-], kappa_right [-])`.
+    """
+
+    tyre: AbstractTyreModel = LinearTyre()
+    v_min: float = eqx.field(static=True, default=1.0)
+    v_sign: float = eqx.field(static=True, default=0.1)
+
+    def state_names(self, params: TruckParams) -> tuple[str, ...]:
+        return state_names(params.axles)
+
+    # ------------------------------------------------------------ production evaluation
+    def _evaluate(self, x, u, params: TruckParams) -> _Eval:
+        ax = params.axles
+        lay = _Layout(ax)
+        vx, vy = x[I_VX], x[I_VY]
+        rates = x[SL_RATES].reshape(2, 3)
+        angles = x[SL_ANGLES].reshape(2, 3)
+        roll, pitch, yaw = angles[:, 0], angles[:, 1], angles[:, 2]
+        droll, dpitch, dyaw = rates[:, 0], rates[:, 1], rates[:, 2]
+        alpha = x[SL_ALPHA]
+        m, x_G, hz, inertia, cdA, x_a, hz_a = _body_params(params)
+        g = params.g
+
+        # --- kinematics of both bodies in their unit frames (model.md 2.3, 2.4)
+        fr = kin.UnitFrames(roll, pitch, rates)
+        PH = kin.hitch_velocity_partials(yaw[0] - yaw[1])  # (2, 3, 2)
+        VH = _mv(PH, jnp.stack([vx, vy]))  # (2, 3)
+        zeros = jnp.zeros_like(x_G)
+        rG = _mv(fr.R, jnp.stack([x_G, zeros, hz], -1))
+        axes = jnp.swapaxes(fr.rot_axes, -1, -2)  # (2, 3 axes, 3 comps)
+        V = jnp.concatenate([PH, jnp.swapaxes(kin.cross(axes, rG[:, None, :]), -1, -2)], -1)
+        IE = _mm(_mm(fr.R, inertia), jnp.swapaxes(fr.R, -1, -2))
+        A = fr.rot_axes
+        M_b = m[:, None, None] * _tmm(V, V)
+        M_rot = _tmm(A, _mm(IE, A))
+        M_b = M_b + jnp.pad(M_rot, ((0, 0), (2, 0), (2, 0)))
+        # bias accelerations
+        w = fr.omega
+        ezxv = jnp.stack([-VH[:, 1], VH[:, 0], zeros], -1)
+        a0 = dyaw[0] * ezxv + kin.cross(fr.omega_dot0, rG) + kin.cross(w, kin.cross(w, rG))
+        Iw = _mv(IE, w)
+        tau0 = _mv(IE, fr.omega_dot0) + kin.cross(w, Iw)
+        h_b = m[:, None] * _tmv(V, a0) + jnp.pad(_tmv(A, tau0), ((0, 0), (2, 0)))
+
+        # --- stations: suspension (model.md 2.6(b))
+        bn = lay.body
+        xn, sn = jnp.repeat(ax.x, 2), lay.side
+        wn, trk = jnp.repeat(ax.w, 2), jnp.repeat(ax.b, 2)
+        dz, l_roll, l_pitch = forces.suspension_deflection(xn, sn, wn, lay.spread(roll), lay.spread(pitch))
+        dz_rate = l_roll * lay.spread(droll) + l_pitch * lay.spread(dpitch)
+        F0 = params.static_preloads()
+        Fs = forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2), dz, dz_rate)
+
+        # --- tyres (model.md 2.6(e))
+        delta = lay.steered * u[0]
+        kappa = lay.drive_left * u[1] + lay.drive_right * u[2]
+        dyaw_n = lay.spread(dyaw)
+        vQx = lay.spread(VH[:, 0]) - dyaw_n * sn * trk / 2
+        vQy = lay.spread(VH[:, 1]) + dyaw_n * xn
+        vx_n, vy_n = wheel_velocity(vQx, vQy, delta)
+        sigma = jnp.repeat(ax.sigma, 2)
+        alpha_dot = self.tyre.slip_rate(alpha, vx_n, vy_n, sigma, self.v_min)
+        slip_mass = sigma / jnp.maximum(vx_n, self.v_min)
+        C_alpha, C_kappa = jnp.repeat(ax.C_alpha, 2), jnp.repeat(ax.C_kappa, 2)
+        cd, sd = jnp.cos(delta), jnp.sin(delta)
+        fy_lin = C_alpha * alpha
+        Fy_axle = jnp.repeat((fy_lin * cd).reshape(-1, 2).sum(-1), 2)
+        arb_roll = jnp.repeat(ax.k_arb * lay.spread_axles(roll), 2)
+        fz, fz_raw = forces.normal_loads(F0, Fs - F0, sn, wn, trk, arb_roll, params.h_H, Fy_axle)
+        fx, fy = self.tyre.forces(alpha, kappa, fz, C_alpha, C_kappa, params.mu)
+        fx = fx + forces.rolling_resistance(params.c1, params.c2, vx_n, fz, self.v_sign)
+        FxU, FyU = cd * fx - sd * fy, sd * fx + cd * fy
+        F_tyre = jnp.stack([lay.sum(FxU), lay.sum(FyU), zeros], -1)  # (2, 3)
+        Mz_tyre = lay.sum(xn * FyU - sn * trk / 2 * FxU)
+
+        # --- aerodynamic drag on each sprung body (model.md 2.6(f))
+        r_a = _mv(fr.R, jnp.stack([x_a, zeros, hz_a], -1))
+        v_r = VH[:, 0] + kin.cross(w, r_a)[:, 0]
+        F_a = jnp.stack([forces.aero_drag(params.rho, cdA, v_r), zeros, zeros], -1)
+        M_a = kin.cross(r_a, F_a)
+
+        # --- generalised forces per body, speeds (vx, vy, droll, dpitch, dyaw)
+        q_roll, q_pitch = forces.gravity(m, g, x_G, hz, roll, pitch)
+        q_roll = (q_roll + lay.sum(Fs * l_roll) + forces.anti_roll(jnp.sum(lay.S_axle * ax.k_arb, -1), roll)
+                  + forces.fifth_wheel(params.fifth_wheel.k5, params.fifth_wheel.c5, roll, droll))
+        q_pitch = q_pitch + lay.sum(Fs * l_pitch)
+        Q_lin = _tmv(PH, F_tyre + F_a)
+        Q_rot = _tmv(A, M_a) + jnp.stack([q_roll, q_pitch, Mz_tyre], -1)
+        f_b = jnp.concatenate([Q_lin, Q_rot], -1) - h_b
+
+        pos_dot = kin.cog_ground_velocity(vx, vy, yaw, dyaw, x_G)
+        return _Eval(M_b=M_b, f_b=f_b, V=V, a0=a0, pos_dot=pos_dot, alpha_dot=alpha_dot,
+                     slip_mass=slip_mass, fz=fz, fz_raw=fz_raw, fy=fy, vx_n=vx_n)
+
+    @staticmethod
+    def _solve(M_b, f_b):
+        """u' from the per-body blocks by block elimination (M_u is SPD)."""
+        B, D = M_b[:, 2:, :2], M_b[:, 2:, 2:]
+        Dinv = _inv3_sym(D)
+        DinvB = _mm(Dinv, B)  # (2, 3, 2)
+        Dinvf = _mv(Dinv, f_b[:, 2:])
+        S = (M_b[:, :2, :2] - _tmm(B, DinvB)).sum(0)
+        rhs = (f_b[:, :2] - _tmv(B, Dinvf)).sum(0)
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        a = jnp.stack([S[1, 1] * rhs[0] - S[0, 1] * rhs[1],
+                       S[0, 0] * rhs[1] - S[1, 0] * rhs[0]]) / det
+        r = Dinvf - _mv(DinvB, a)
+        return a, r  # hitch accelerations (2,), body Euler accelerations (2, 3)
+
+    # ------------------------------------------------------------ public API
+    def mass_and_forcing(self, x, u, params: TruckParams):
+        """(M_u, f_u): the 8x8 mass matrix and forcing of the generalised speeds
+        (vx, vy, rates of tractor, rates of trailer), `model.md` 2.5 (production form)."""
+        ev = self._evaluate(x, u, params)
+        dtype = ev.f_b.dtype
+        M = jnp.zeros((8, 8), dtype)
+        f = jnp.zeros(8, dtype)
+        for b in (TRACTOR, TRAILER):
+            idx = _BODY_SPEEDS[b]
+            M = M.at[np.ix_(idx, idx)].add(ev.M_b[b])
+            f = f.at[idx].add(ev.f_b[b])
+        return M, f
+
+    def vector_field(self, t, x, u, params: TruckParams):
+        """x' = f(x, u) with the state layout of `jaxtruck.state`. `t` is unused (autonomous)."""
+        ev = self._evaluate(x, u, params)
+        a, r = self._solve(ev.M_b, ev.f_b)
+        rates = x[SL_RATES]
+        return jnp.concatenate([a, ev.pos_dot, r.reshape(6), rates, ev.alpha_dot])
+
+    def mass_matrix(self, x, params: TruckParams):
+        """M(x, p) of the paper's implicit form (`model.md` 2.10), n x n."""
+        M_u, _ = self.mass_and_forcing(x, jnp.zeros(3, x.dtype), params)
+        return self._full_mass(M_u, self._evaluate(x, jnp.zeros(3, x.dtype), params), x)
+
+    def _full_mass(self, M_u, ev, x):
+        n = x.shape[0]
+        speeds = np.array([I_VX, I_VY, *range(SL_RATES.start, SL_RATES.stop)])
+        diag = jnp.ones(n, x.dtype).at[SL_ALPHA].set(ev.slip_mass)
+        M = jnp.diag(diag).at[np.ix_(speeds, speeds)].set(M_u)
+        return M
+
+    def residual(self, t, x, xdot, u, params: TruckParams):
+        """The paper's implicit residual F(x, x', u, p, t) = M(x, p) x' - f(x, u, p, t)
+        (`model.md` 2.10): zero exactly when x' is the vector field."""
+        ev = self._evaluate(x, u, params)
+        M_u = self.mass_and_forcing(x, u, params)[0]
+        M = self._full_mass(M_u, ev, x)
+        f_u = jnp.zeros(8, x.dtype)
+        for b in (TRACTOR, TRAILER):
+            f_u = f_u.at[_BODY_SPEEDS[b]].add(ev.f_b[b])
+        f = jnp.concatenate([f_u[:2], ev.pos_dot, f_u[2:], x[SL_RATES],
+                             ev.slip_mass * ev.alpha_dot])
+        return M @ xdot - f
+
+    def outputs(self, x, u, params: TruckParams) -> Outputs:
+        """Normal loads, LTR, lateral accelerations, articulation, hitch position, lift-off."""
+        ev = self._evaluate(x, u, params)
+        a, r = self._solve(ev.M_b, ev.f_b)
+        lay = _Layout(params.axles)
+        wdot = jnp.concatenate([jnp.broadcast_to(a, (2, 2)), r], -1)  # (2, 5)
+        ay = jnp.sum(ev.V[:, 1, :] * wdot, -1) + ev.a0[:, 1]
+        fz_sum = lay.sum(ev.fz)
+        ltr = (lay.sum(-lay.side * ev.fz)) / fz_sum
+        yaw = x[SL_ANGLES].reshape(2, 3)[:, 2]
+        x_G = jnp.stack([params.tractor.x_G, params.trailer.x_G])
+        hx, hy = kin.hitch_position(x[SL_POS], yaw, x_G)
+        return Outputs(Fz=ev.fz, Fy=ev.fy, LTR=ltr, ay=ay, articulation=yaw[0] - yaw[1],
+                       hitch_x=hx, hitch_y=hy, lift_off=(ev.fz_raw <= 0).astype(x.dtype),
+                       low_speed=jnp.any(ev.vx_n < self.v_min).astype(x.dtype))
+
+    # ------------------------------------------------------------ the AD statement (oracle)
+    def mass_and_forcing_ad(self, x, u, params: TruckParams):
+        """(M_u, f_u) by Kane's method with automatic differentiation (`model.md` 2.13).
+
+        World-frame velocities of every point where a force acts are plain functions of the
+        generalised coordinates q and speeds u; their Jacobians in u are the partial velocities,
+        their JVPs along q' (with u' = 0) the bias accelerations. Conservative forces come from
+        one potential energy, dampers from a Rayleigh dissipation function.
+        """
+        ax = params.axles
+        lay = _Layout(ax)
+        m, x_G, hz, inertia, cdA, x_a, hz_a = _body_params(params)
+        hH = params.h_H
+        q = jnp.concatenate([jnp.zeros(2, x.dtype), x[SL_ANGLES]])  # (X_H, Y_H, angles)
+        us = jnp.concatenate([x[:2], x[SL_RATES]])
+        alpha = x[SL_ALPHA]
+        xn, sn = jnp.repeat(ax.x, 2), lay.side
+        wn, trk = jnp.repeat(ax.w, 2), jnp.repeat(ax.b, 2)
+        bodies = (TRACTOR, TRAILER)
+
+        def ang(q, b):
+            return q[2 + 3 * b], q[3 + 3 * b], q[4 + 3 * b]
+
+        def kinematics(q, us):
+            vH = kin.hitch_velocity_world(q[4], us[0], us[1])
+            out = {}
+            for b in bodies:
+                phi, th, psi = ang(q, b)
+                rates = us[2 + 3 * b: 5 + 3 * b]
+                R = kin.sprung_rotation_world(phi, th, psi)
+                om = kin.sprung_angular_velocity_world(phi, th, psi, *rates)
+                out[f"w{b}"] = om
+                out[f"G{b}"] = kin.sprung_point_velocity_world(
+                    vH, om, R, jnp.stack([x_G[b], 0.0, hz[b]]))
+                out[f"A{b}"] = kin.sprung_point_velocity_world(
+                    vH, om, R, jnp.stack([x_a[b], 0.0, hz_a[b]]))
+            for n in range(ax.n_stations):
+                b = int(lay.body[n])
+                phi, th, psi = ang(q, b)
+                R = kin.sprung_rotation_world(phi, th, psi)
+                out[f"P{n}"] = kin.sprung_point_velocity_world(
+                    vH, out[f"w{b}"], R, jnp.stack([xn[n], sn[n] * wn[n] / 2, 0.0]))
+                out[f"Q{n}"] = kin.unsprung_point_velocity_world(
+                    vH, psi, us[4 + 3 * b], jnp.stack([xn[n], sn[n] * trk[n] / 2, -hH]))
+            return out
+
+        vel = kinematics(q, us)
+        J = jax.jacfwd(kinematics, argnums=1)(q, us)
+        qdot = jnp.concatenate([kin.hitch_velocity_world(q[4], us[0], us[1])[:2], x[SL_RATES]])
+        _, acc0 = jax.jvp(lambda q_: kinematics(q_, us), (q,), (qdot,))
+
+        M = jnp.zeros((8, 8), x.dtype)
+        h = jnp.zeros(8, x.dtype)
+        for b in bodies:
+            phi, th, psi = ang(q, b)
+            R = kin.sprung_rotation_world(phi, th, psi)
+            IE = R @ inertia[b] @ R.T
+            JG, Jw, om = J[f"G{b}"], J[f"w{b}"], vel[f"w{b}"]
+            M = M + m[b] * JG.T @ JG + Jw.T @ IE @ Jw
+            h = h + m[b] * JG.T @ acc0[f"G{b}"] + Jw.T @ (IE @ acc0[f"w{b}"]
+                                                          + jnp.cross(om, IE @ om))
+
+        F0 = params.static_preloads()
+
+        def deflection(q):
+            out = []
+            for n in range(ax.n_stations):
+                b = int(lay.body[n])
+                phi, th, psi = ang(q, b)
+                rho = jnp.stack([xn[n], sn[n] * wn[n] / 2, 0.0])
+                out.append(kin.E_Z @ (kin.sprung_rotation_world(phi, th, psi)
+                                      - kin.rot_z(psi)) @ rho)
+            return jnp.stack(out)
+
+        def potential(q):
+            V = 0.0
+            for b in bodies:
+                phi, th, psi = ang(q, b)
+                zG = kin.E_Z @ kin.sprung_rotation_world(phi, th, psi) @ jnp.stack(
+                    [x_G[b], 0.0, hz[b]])
+                V = V + m[b] * params.g * zG
+            dz = deflection(q)
+            V = V + jnp.sum(0.5 * jnp.repeat(ax.k, 2) * dz**2 - F0 * dz)
+            rolls = jnp.stack([q[2], q[5]])
+            V = V + 0.5 * jnp.sum((lay.S_axle @ ax.k_arb) * rolls**2)
+            return V + 0.5 * params.fifth_wheel.k5 * (rolls[0] - rolls[1]) ** 2
+
+        def dissipation(us):
+            v = kinematics(q, us)
+            vz = jnp.stack([v[f"P{n}"][2] for n in range(ax.n_stations)])
+            D = 0.5 * jnp.sum(jnp.repeat(ax.c, 2) * vz**2)
+            return D + 0.5 * params.fifth_wheel.c5 * (us[2] - us[5]) ** 2
+
+        Q = jnp.concatenate([jnp.zeros(2, x.dtype), -jax.grad(potential)(q)[2:]])
+        Q = Q - jax.grad(dissipation)(us)
+
+        # tyres: loads from the spring-damper forces (the constitutive law of forces.py)
+        dz = deflection(q)
+        dz_rate = jnp.stack([vel[f"P{n}"][2] for n in range(ax.n_stations)])
+        Fs = F0 - jnp.repeat(ax.k, 2) * dz - jnp.repeat(ax.c, 2) * dz_rate
+        delta = lay.steered * u[0]
+        kappa = lay.drive_left * u[1] + lay.drive_right * u[2]
+        C_alpha = jnp.repeat(ax.C_alpha, 2)
+        Fy_axle = jnp.repeat((C_alpha * alpha * jnp.cos(delta)).reshape(-1, 2).sum(-1), 2)
+        rolls = x[SL_ANGLES].reshape(2, 3)[:, 0]
+        arb_roll = jnp.repeat(ax.k_arb * rolls[np.asarray(ax.unit)], 2)
+        fz, _ = forces.normal_loads(F0, Fs - F0, sn, wn, trk, arb_roll, hH, Fy_axle)
+        for n in range(ax.n_stations):
+            b = int(lay.body[n])
+            heading = x[SL_ANGLES][2 + 3 * b] + delta[n]
+            ex = jnp.stack([jnp.cos(heading), jnp.sin(heading), 0.0])
+            ey = jnp.stack([-jnp.sin(heading), jnp.cos(heading), 0.0])
+            vxn = ex @ vel[f"Q{n}"]
+            fx, fy = self.tyre.forces(alpha[n], kappa[n], fz[n], C_alpha[n],
+                                      jnp.repeat(ax.C_kappa, 2)[n], params.mu)
+            fx = fx + forces.rolling_resistance(params.c1, params.c2, vxn, fz[n], self.v_sign)
+            Q = Q + J[f"Q{n}"].T @ (fx * ex + fy * ey)
+        for b in bodies:
+            psi = x[SL_ANGLES][2 + 3 * b]
+            ex = jnp.stack([jnp.cos(psi), jnp.sin(psi), 0.0])
+            Fa = forces.aero_drag(params.rho, cdA[b], ex @ vel[f"A{b}"])
+            Q = Q + J[f"A{b}"].T @ (Fa * ex)
+        return M, Q - h
+
+
+def rhs(x: jax.Array, inputs: jax.Array, params: TruckParams) -> jax.Array:
+    """Flat entry point: x' = f(x, inputs) for the default `TractorSemitrailer()`.
+
+    `x` in the order of `jaxtruck.STATE_NAMES` (or `state_names(params.axles)`), `inputs` =
+    `(delta_f [rad], kappa_left [-], kappa_right [-])`.
+    """
+    return TractorSemitrailer().vector_field(0.0, x, inputs, params)
+

@@ -1,0 +1,130 @@
+"""`simulate`: the one place where model, controller and scenario are composed into a Diffrax
+solve, and the `Trajectory` it returns."""
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .controllers import AbstractController
+from .model import Outputs, TractorSemitrailer, output_names
+from .params import TruckParams
+from .scenarios import Scenario
+from .state import INPUT_NAMES
+
+
+class Trajectory(eqx.Module):
+    """A simulated run. Arrays have a leading time axis (and any batch axes in front of it
+    under `vmap`).
+
+    - `t` [s], `x` the flat states (`state_names`), `z` the controller states, `u` the inputs
+      `(delta_f, kappa_left, kappa_right)`, `outputs` an `Outputs` of arrays over time;
+    - `result` the Diffrax `RESULTS` of the solve, `num_steps`, `num_accepted_steps`,
+      `num_rejected_steps` the solver statistics.
+    """
+
+    t: jax.Array
+    x: jax.Array
+    z: jax.Array
+    u: jax.Array
+    outputs: Outputs
+    result: dfx.RESULTS
+    num_steps: jax.Array
+    num_accepted_steps: jax.Array
+    num_rejected_steps: jax.Array
+    state_names: tuple[str, ...] = eqx.field(static=True)
+
+    @property
+    def success(self) -> jax.Array:
+        """True where the solve succeeded and every saved state is finite."""
+        ok = self.result == dfx.RESULTS.successful
+        return ok & jnp.all(jnp.isfinite(self.x), axis=(-2, -1))
+
+    def state(self, name: str) -> jax.Array:
+        """The time series of the state called `name`."""
+        return self.x[..., self.state_names.index(name)]
+
+
+@eqx.filter_jit
+def _solve(model, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
+           adjoint, throw):
+    n = x0.shape[0]
+    z0 = controller.init(x0, params)
+
+    def field(t, y, args):
+        x, z = y[:n], y[n:]
+        u, dz = controller(t, x, z, args)
+        return jnp.concatenate([model.vector_field(t, x, u, args), dz])
+
+    sol = dfx.diffeqsolve(
+        dfx.ODETerm(field), solver, t0=ts[0], t1=ts[-1], dt0=dt0,
+        y0=jnp.concatenate([x0, z0]), args=params, saveat=dfx.SaveAt(ts=ts),
+        stepsize_controller=stepsize_controller, max_steps=max_steps, adjoint=adjoint,
+        throw=throw)
+    xs, zs = sol.ys[:, :n], sol.ys[:, n:]
+    us = jax.vmap(lambda t, x, z: controller(t, x, z, params)[0])(sol.ts, xs, zs)
+    outs = jax.vmap(lambda x, u: model.outputs(x, u, params))(xs, us)
+    return sol.ts, xs, zs, us, outs, sol.result, sol.stats
+
+
+def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
+             x0: jax.Array | None = None, controller: AbstractController | None = None,
+             solver: dfx.AbstractSolver | None = None, rtol: float = 1e-6, atol: float = 1e-8,
+             stepsize_controller: dfx.AbstractStepSizeController | None = None,
+             dt0: float | None = None, ts=None, max_steps: int = 16_384,
+             adjoint: dfx.AbstractAdjoint | None = None, throw: bool = True) -> Trajectory:
+    """Simulate `scenario` with `model` and `params`.
+
+    **Arguments:**
+    - `model`: a `TractorSemitrailer`.
+    - `scenario`: a `Scenario` (e.g. `ramp_steer()`), giving duration, initial speed and driver.
+    - `params`: a `TruckParams` (SI units). Validated here when its values are concrete.
+    - `x0`: initial flat state; default `scenario.initial_state(params)`.
+    - `controller`: replaces the scenario's driver.
+    - `solver`: default `diffrax.Tsit5()` (explicit, adaptive).
+    - `rtol`, `atol`: tolerances of the default PID step-size controller.
+    - `stepsize_controller`: replaces that controller (e.g. `diffrax.ConstantStepSize()` with
+      `dt0`, for fixed steps).
+    - `ts`: output times [s]; default `scenario.save_times()`.
+    - `max_steps`: solver step limit.
+    - `adjoint`: default `diffrax.RecursiveCheckpointAdjoint()` (reverse mode); use
+      `diffrax.ForwardMode()` for `jax.jacfwd`.
+    - `throw`: raise on solver failure. Under `vmap` pass `throw=False` and read
+      `Trajectory.success`, so one failed sample never fails the batch.
+
+    **Returns:** a `Trajectory`.
+    """
+    params.validate()
+    controller = scenario.controller if controller is None else controller
+    x0 = scenario.initial_state(params) if x0 is None else x0
+    ts = scenario.save_times() if ts is None else ts
+    ts = jnp.asarray(ts, dtype=x0.dtype)
+    solver = dfx.Tsit5() if solver is None else solver
+    if stepsize_controller is None:
+        stepsize_controller = dfx.PIDController(rtol=rtol, atol=atol)
+    adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    t, xs, zs, us, outs, result, stats = _solve(
+        model, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
+        adjoint, throw)
+    return Trajectory(t=t, x=xs, z=zs, u=us, outputs=outs, result=result,
+                      num_steps=stats["num_steps"],
+                      num_accepted_steps=stats["num_accepted_steps"],
+                      num_rejected_steps=stats["num_rejected_steps"],
+                      state_names=model.state_names(params))
+
+
+def trajectory_columns(traj: Trajectory, params: TruckParams) -> dict[str, np.ndarray]:
+    """Every state, input and output of a (single) trajectory as named NumPy columns."""
+    cols = {"t": np.asarray(traj.t)}
+    x = np.asarray(traj.x)
+    for i, name in enumerate(traj.state_names):
+        cols[name] = x[:, i]
+    u = np.asarray(traj.u)
+    for i, name in enumerate(INPUT_NAMES):
+        cols[name] = u[:, i]
+    for field, names in output_names(params).items():
+        v = np.asarray(getattr(traj.outputs, field)).reshape(len(cols["t"]), -1)
+        for i, name in enumerate(names):
+            cols[name] = v[:, i]
+    return cols

@@ -1,0 +1,64 @@
+"""Tyre models: slip kinematics, slip relaxation and tyre forces (`model.md` 2.6(e)).
+
+The paper's tyre is linear in slip with first-order lateral relaxation; `AbstractTyreModel` is the
+interface a saturating (Magic Formula, brush) model would implement. Arrays are over tyre
+stations; forces are in wheel axes.
+"""
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+
+def wheel_velocity(vx_u, vy_u, delta):
+    """Contact-point velocity in wheel axes from its unsprung-frame components [m/s].
+
+    `v_x,n = cos(delta) v_x + sin(delta) v_y`, `v_y,n = -sin(delta) v_x + cos(delta) v_y`.
+    """
+    c, s = jnp.cos(delta), jnp.sin(delta)
+    return c * vx_u + s * vy_u, -s * vx_u + c * vy_u
+
+
+class AbstractTyreModel(eqx.Module):
+    """A tyre model: slip-angle dynamics and the forces at the contact."""
+
+    @abc.abstractmethod
+    def slip_rate(self, alpha, vx_n, vy_n, sigma, v_min):
+        """d alpha / dt [rad/s] per station."""
+
+    @abc.abstractmethod
+    def forces(self, alpha, kappa, fz, C_alpha, C_kappa, mu) -> tuple[jax.Array, jax.Array]:
+        """(F_x, F_y) [N] in wheel axes per station, before rolling resistance."""
+
+
+class LinearTyre(AbstractTyreModel):
+    """The paper's tyre (eqs. of its section II-D): F_x = C_kappa kappa, F_y = C_alpha alpha, and
+
+        (sigma / v_x,n) d alpha/dt + alpha = -arctan(v_y,n / v_x,n).
+
+    Low speed (choice documented here): the relaxation uses v_eff = max(v_x,n, v_min) with
+    v_min = 1 m/s by default (`model.md` 2.13), so the slip relaxes towards -arctan(v_y / v_eff)
+    with time constant sigma / v_eff. Below v_min, and when reversing, the model is regularised
+    (finite, never NaN), not physical: it is a forward-driving handling model, and `simulate`
+    reports `low_speed` in the outputs.
+
+    `saturate=True` (off by default, as in `model.md` 3.3) scales (F_x, F_y) onto the friction
+    circle mu F_z when it is exceeded.
+    """
+
+    saturate: bool = eqx.field(static=True, default=False)
+
+    def slip_rate(self, alpha, vx_n, vy_n, sigma, v_min):
+        v_eff = jnp.maximum(vx_n, v_min)
+        return v_eff / sigma * (-jnp.arctan(vy_n / v_eff) - alpha)
+
+    def forces(self, alpha, kappa, fz, C_alpha, C_kappa, mu):
+        fx = C_kappa * kappa
+        fy = C_alpha * alpha
+        if self.saturate:
+            f = jnp.sqrt(fx**2 + fy**2 + 1e-12)
+            scale = jnp.minimum(1.0, mu * fz / f)
+            fx, fy = fx * scale, fy * scale
+        return fx, fy
