@@ -1,0 +1,62 @@
+"""jaxtruck: a differentiable 8-DOF tractor-semitrailer simulator in JAX (Equinox + Diffrax)."""
+
+import importlib.metadata
+
+from . import controllers as controllers, forces as forces, kinematics as kinematics
+from .controllers import (
+    AbstractController as AbstractController,
+    AbstractSignal as AbstractSignal,
+    Constant as Constant,
+    OpenLoop as OpenLoop,
+    PISlip as PISlip,
+    Ramp as Ramp,
+    Sine as Sine,
+    SteerWithSpeedControl as SteerWithSpeedControl,
+)
+from .io import (
+    load_params as load_params,
+    params_from_toml as params_from_toml,
+    params_to_toml as params_to_toml,
+    save_npz as save_npz,
+    save_params as save_params,
+)
+from .model import (
+    Outputs as Outputs,
+    TractorSemitrailer as TractorSemitrailer,
+    output_names as output_names,
+    rhs as rhs,
+)
+from .params import (
+    AxleGroups as AxleGroups,
+    FifthWheel as FifthWheel,
+    ParameterError as ParameterError,
+    TruckParams as TruckParams,
+    Unit as Unit,
+)
+from .scenarios import (
+    SCENARIOS as SCENARIOS,
+    Scenario as Scenario,
+    get_scenario as get_scenario,
+    ramp_steer as ramp_steer,
+)
+from .simulate import (
+    Trajectory as Trajectory,
+    simulate as simulate,
+    trajectory_columns as trajectory_columns,
+)
+from .state import (
+    INPUT_NAMES as INPUT_NAMES,
+    STATE_NAMES as STATE_NAMES,
+    TruckInput as TruckInput,
+    TruckState as TruckState,
+    state_names as state_names,
+    state_units as state_units,
+    straight_running as straight_running,
+)
+from .tyres import AbstractTyreModel as AbstractTyreModel, LinearTyre as LinearTyre
+
+
+try:
+    __version__ = importlib.metadata.version("jaxtruck")
+except importlib.metadata.PackageNotFoundError:  # running from a source tree
+    __version__ = "0.1.0+local"

@@ -100,22 +100,22 @@ def _body_params(params: TruckParams):
 def _mv(A, x):
     """A @ x over the last two / last axis, as broadcast-multiply-and-sum: XLA on CPU fuses
     these, while tiny batched `dot` ops each become a separate, slow kernel."""
-    return jnp.sum(A * x[..., None, :], -1)
+    return jnp.matmul(A, x[..., None])[..., 0]
 
 
 def _tmv(A, x):
     """A^T @ x (batched, fusable)."""
-    return jnp.sum(A * x[..., :, None], -2)
+    return jnp.matmul(jnp.swapaxes(A, -1, -2), x[..., None])[..., 0]
 
 
 def _mm(A, B):
     """A @ B (batched, fusable)."""
-    return jnp.sum(A[..., :, :, None] * B[..., None, :, :], -2)
+    return jnp.matmul(A, B)
 
 
 def _tmm(A, B):
     """A^T @ B (batched, fusable)."""
-    return jnp.sum(A[..., :, :, None] * B[..., :, None, :], -3)
+    return jnp.matmul(jnp.swapaxes(A, -1, -2), B)
 
 
 def _inv3_sym(D):

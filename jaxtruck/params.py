@@ -14,7 +14,6 @@ every time, never cached, so a perturbed or vmapped parameter set never goes sta
 """
 
 import dataclasses
-import math
 import re
 from collections.abc import Sequence
 
@@ -178,14 +177,15 @@ class TruckParams(eqx.Module):
         return dataclasses.replace(p, axles=axles)
 
     # ------------------------------------------------------------------ derived quantities
-    def axle_loads(self) -> tuple[jax.Array, jax.Array]:
+    def axle_loads(self, xp=jnp) -> tuple[jax.Array, jax.Array]:
         """Static axle-group loads [N] (shape `(n_groups,)`) and the kingpin load [N]
         (`model.md` 2.7).
 
         Load sharing: the trailer's groups carry equal loads; on the tractor, the steered groups
         share the front load equally and the other groups the rear load. The trailer's pitch
         balance about H gives its axle load, the rest of its weight is the kingpin load; the
-        tractor's vertical and pitch balances give its front and rear loads.
+        tractor's vertical and pitch balances give its front and rear loads. `xp=numpy`
+        computes on the host (for validation).
         """
         a, t, s = self.axles, self.tractor, self.trailer
         unit = np.asarray(a.unit)
@@ -194,14 +194,14 @@ class TruckParams(eqx.Module):
         m_r = (unit == TRACTOR) & ~steered
         m_s = unit == TRAILER
         n_f, n_r, n_s = (max(int(m.sum()), 1) for m in (m_f, m_r, m_s))
-        xf = jnp.sum(jnp.where(m_f, a.x, 0.0)) / n_f
-        xr = jnp.sum(jnp.where(m_r, a.x, 0.0)) / n_r
-        xs = jnp.sum(jnp.where(m_s, a.x, 0.0)) / n_s
+        xf = xp.sum(xp.where(m_f, a.x, 0.0)) / n_f
+        xr = xp.sum(xp.where(m_r, a.x, 0.0)) / n_r
+        xs = xp.sum(xp.where(m_s, a.x, 0.0)) / n_s
         L_s = s.m * self.g * s.x_G / xs
         F_K = s.m * self.g - L_s
         L_f = (t.m * self.g * (t.x_G - xr) - F_K * xr) / (xf - xr)
         L_r = (t.m * self.g * (xf - t.x_G) + F_K * xf) / (xf - xr)
-        loads = jnp.where(m_f, L_f / n_f, jnp.where(m_r, L_r / n_r, L_s / n_s))
+        loads = xp.where(m_f, L_f / n_f, xp.where(m_r, L_r / n_r, L_s / n_s))
         return loads, F_K
 
     def static_preloads(self) -> jax.Array:
@@ -273,25 +273,26 @@ class TruckParams(eqx.Module):
         `jit`); traced values are skipped."""
         if any(isinstance(l, jax.core.Tracer) for l in jax.tree_util.tree_leaves(self)):
             return self
-        for name in self.leaf_names():
-            getter, idx, f = _resolve(self, name)
-            v = np.asarray(getter(self))
-            v = v if idx is None else v[idx]
-            unit, check = f.metadata["unit"], f.metadata["check"]
-            if v.shape != ():
-                raise ParameterError(f"{name} must be a scalar [{unit}], got shape {v.shape}")
-            if not np.isfinite(v):
-                raise ParameterError(f"{name} = {v} [{unit}] is not finite")
-            if check == "positive" and not v > 0:
-                raise ParameterError(f"{name} = {v} [{unit}] must be > 0")
-            if check == "nonneg" and not v >= 0:
-                raise ParameterError(f"{name} = {v} [{unit}] must be >= 0")
+        host = jax.device_get(self)  # one transfer for the whole tree
+        for prefix, module in (("", host), ("tractor.", host.tractor),
+                               ("trailer.", host.trailer), ("fifth_wheel.", host.fifth_wheel),
+                               ("axles.", host.axles)):
+            for f in _numeric_fields(module):
+                v = np.asarray(getattr(module, f.name))
+                names = ([f"axles.{g}.{f.name}" for g in host.axles.names]
+                         if module is host.axles else [prefix + f.name])
+                if v.shape != (len(names),) * (module is host.axles):
+                    raise ParameterError(f"{prefix}{f.name} [{f.metadata['unit']}] must have "
+                                         f"shape {(len(names),) * (module is host.axles)}, "
+                                         f"got {v.shape}")
+                for name, vi in zip(names, np.atleast_1d(v)):
+                    _check_value(name, vi, f.metadata["unit"], f.metadata["check"])
         for uname in UNIT_NAMES:
-            u = getattr(self, uname)
+            u = getattr(host, uname)
             if not float(u.Ixx) * float(u.Izz) > float(u.Ixz) ** 2:
                 raise ParameterError(f"{uname}.Ixz = {float(u.Ixz)} [kg m^2]: the inertia tensor "
                                      f"is not positive definite (need Ixx Izz > Ixz^2)")
-        self._validate_layout()
+        host._validate_layout()
         return self
 
     def _validate_layout(self):
@@ -310,7 +311,7 @@ class TruckParams(eqx.Module):
         if not x[(unit == TRACTOR) & steered].mean() > x[(unit == TRACTOR) & ~steered].mean():
             raise ParameterError("axles.x [m]: the tractor's steered groups must lie ahead of its "
                                  "rear groups")
-        loads, F_K = (np.asarray(v) for v in self.axle_loads())
+        loads, F_K = self.axle_loads(np)
         if not F_K > 0:
             raise ParameterError(
                 f"axle layout cannot carry the trailer: kingpin load {F_K:.0f} N <= 0 (trailer.x_G"
@@ -321,6 +322,15 @@ class TruckParams(eqx.Module):
                     f"axle layout cannot carry the load: static load of axle group {nm!r} is "
                     f"{L:.0f} N <= 0 (check axles.{nm}.x [m] and tractor.x_G [m]; axles behind "
                     f"the hitch have negative x)")
+
+
+def _check_value(name, v, unit, check):
+    if not np.isfinite(v):
+        raise ParameterError(f"{name} = {v} [{unit}] is not finite")
+    if check == "positive" and not v > 0:
+        raise ParameterError(f"{name} = {v} [{unit}] must be > 0")
+    if check == "nonneg" and not v >= 0:
+        raise ParameterError(f"{name} = {v} [{unit}] must be >= 0")
 
 
 def _numeric_fields(module):
@@ -372,10 +382,3 @@ def describe(params: TruckParams) -> list[tuple[str, float, str, str, str]]:
         rows.append((name, v, f.metadata["unit"], f.metadata["source"], f.metadata["doc"]))
     return rows
 
-
-def _fmt(v: float) -> str:
-    if v == 0:
-        return "0.0"
-    if math.isfinite(v) and (abs(v) >= 1e5 or abs(v) < 1e-3):
-        return f"{v:.6e}"
-    return repr(float(v))

@@ -47,8 +47,10 @@ class Trajectory(eqx.Module):
 
 
 @eqx.filter_jit
-def _solve(model, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
-           adjoint, throw):
+def _solve(model, scenario, controller, params, x0, ts, solver, stepsize_controller, dt0,
+           max_steps, adjoint, throw):
+    x0 = scenario.initial_state(params) if x0 is None else x0
+    ts = jnp.asarray(scenario.save_times() if ts is None else ts, dtype=x0.dtype)
     n = x0.shape[0]
     z0 = controller.init(x0, params)
 
@@ -97,15 +99,12 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
     """
     params.validate()
     controller = scenario.controller if controller is None else controller
-    x0 = scenario.initial_state(params) if x0 is None else x0
-    ts = scenario.save_times() if ts is None else ts
-    ts = jnp.asarray(ts, dtype=x0.dtype)
     solver = dfx.Tsit5() if solver is None else solver
     if stepsize_controller is None:
         stepsize_controller = dfx.PIDController(rtol=rtol, atol=atol)
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     t, xs, zs, us, outs, result, stats = _solve(
-        model, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
+        model, scenario, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
         adjoint, throw)
     return Trajectory(t=t, x=xs, z=zs, u=us, outputs=outs, result=result,
                       num_steps=stats["num_steps"],

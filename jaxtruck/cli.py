@@ -1,0 +1,110 @@
+"""Command line: `jaxtruck simulate` and `jaxtruck params`."""
+
+import argparse
+import sys
+import time
+
+
+def _params(args):
+    from .io import load_params
+    from .params import TruckParams
+
+    p = load_params(args.params) if args.params else TruckParams.nominal()
+    return p.update(args.set) if args.set else p.validate()
+
+
+def _cmd_params(args):
+    from .io import params_to_toml
+
+    sys.stdout.write(params_to_toml(_params(args)))
+    return 0
+
+
+def _cmd_simulate(args):
+    import diffrax
+    import jax
+
+
+    from . import __version__
+    from .io import params_to_toml, save_figure, save_npz
+    from .model import TractorSemitrailer
+    from .scenarios import get_scenario
+    from .simulate import simulate, trajectory_columns
+
+    params = _params(args)
+    scenario = get_scenario(args.scenario)
+    t0 = time.perf_counter()
+    traj = simulate(TractorSemitrailer(), scenario, params, rtol=args.rtol, atol=args.atol,
+                    throw=False)
+    jax.block_until_ready(traj.x)
+    wall = time.perf_counter() - t0
+    ok = bool(traj.success)
+    cols = trajectory_columns(traj, params)
+    meta = {
+        "scenario": scenario.name, "duration_s": scenario.duration,
+        "solver": {"name": "Tsit5", "rtol": args.rtol, "atol": args.atol,
+                   "num_steps": int(traj.num_steps),
+                   "num_rejected_steps": int(traj.num_rejected_steps),
+                   "result": "successful" if ok else str(traj.result)},
+        "dtype": "float32" if args.float32 else "float64",
+        "versions": {"jaxtruck": __version__, "jax": jax.__version__,
+                     "diffrax": diffrax.__version__},
+        "params_toml": params_to_toml(params),
+        "state_names": list(traj.state_names), "input_names": ["delta_f", "kappa_left",
+                                                                "kappa_right"],
+    }
+    if args.out:
+        save_npz(args.out, cols, meta)
+        print(f"wrote {args.out}")
+    if args.plot:
+        from .plotting import plot_trajectory
+
+        save_figure(plot_trajectory(cols, title=f"jaxtruck: {scenario.name}"), args.plot)
+        print(f"wrote {args.plot}")
+    ltr = max(abs(cols["LTR_t"]).max(), abs(cols["LTR_s"]).max())
+    print(f"{scenario.name}: {'ok' if ok else 'FAILED'}, {int(traj.num_steps)} steps, "
+          f"{wall:.2f} s wall (incl. compile); speed {cols['vx'].min() * 3.6:.2f}-"
+          f"{cols['vx'].max() * 3.6:.2f} km/h, peak |LTR| {ltr:.3f}")
+    return 0 if ok else 1
+
+
+def main(argv=None) -> int:
+    from .params import ParameterError
+    from .scenarios import SCENARIOS
+
+    ap = argparse.ArgumentParser(prog="jaxtruck", description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    def add_params(p):
+        p.add_argument("--params", metavar="FILE.toml", help="parameter file (default nominal)")
+        p.add_argument("--set", nargs="+", metavar="NAME=VALUE", default=[],
+                       help="override parameters by dotted name, SI units (trailer.m=35000)")
+
+    sp = sub.add_parser("simulate", help="simulate a scenario and write an npz / plot")
+    sp.add_argument("--scenario", default="ramp-steer", choices=sorted(SCENARIOS))
+    add_params(sp)
+    sp.add_argument("--out", metavar="RUN.npz", help="write t, states, inputs, outputs by name")
+    sp.add_argument("--plot", metavar="RUN.png", help="draw the main time series")
+    sp.add_argument("--rtol", type=float, default=1e-6)
+    sp.add_argument("--atol", type=float, default=1e-8)
+    sp.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    sp.set_defaults(func=_cmd_simulate)
+
+    pp = sub.add_parser("params", help="print the (nominal or given) parameters as TOML")
+    add_params(pp)
+    pp.set_defaults(func=_cmd_params)
+
+    args = ap.parse_args(argv)
+    import jax
+
+    # float64 is the reference; it must be set before any parameter array is made
+    jax.config.update("jax_enable_x64", not getattr(args, "float32", False))
+    try:
+        return args.func(args)
+    except ParameterError as e:
+        print(f"jaxtruck: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

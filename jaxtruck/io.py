@@ -1,0 +1,178 @@
+"""Host-side I/O: parameter files (TOML) and result files (npz without pickle), written atomically.
+
+Parameter file layout (every value in SI units; `jaxtruck params` prints the nominal set):
+
+    g = 9.81            # top-level scalars: g, rho, h_H, c1, c2, mu
+    [tractor]           # Unit fields: m, x_G, h, Ixx, Iyy, Izz, Ixz, cdA, x_a, h_a
+    [trailer]
+    [fifth_wheel]       # k5, c5
+    [[axles]]           # one table per axle group, in order: name, unit ("tractor" or
+                        # "trailer"), steered, driven, then x, b, w, k, c, k_arb, C_alpha,
+                        # C_kappa, sigma
+
+Scalars and unit fields left out take their nominal value; if `[[axles]]` is given, every group is
+given in full (it defines the layout). Unknown keys are errors.
+"""
+
+import dataclasses
+import json
+import os
+import tempfile
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .params import (
+    UNIT_NAMES,
+    AxleGroups,
+    ParameterError,
+    TruckParams,
+    _numeric_fields,
+)
+
+
+
+def _fmt(v: float) -> str:
+    """A float as a TOML number with 12 significant digits (round-trips any float32 value and
+    every hand-written float64 value)."""
+    text = f"{v:.12g}"
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
+_AXLE_STRUCT = ("name", "unit", "steered", "driven")
+
+
+def params_to_toml(params: TruckParams) -> str:
+    """The parameter set as TOML text, with unit, source and meaning of every value."""
+    p = params
+    line = lambda f, v: f"{f.name} = {_fmt(float(v))}  # [{f.metadata['unit']}] " \
+                        f"{f.metadata['doc']} ({f.metadata['source']})"
+    out = ["# jaxtruck parameter set, SI units. Source tags: S paper, C chosen, I inferred.", ""]
+    out += [line(f, getattr(p, f.name)) for f in _numeric_fields(p)]
+    for section in ("tractor", "trailer", "fifth_wheel"):
+        mod = getattr(p, section)
+        out += ["", f"[{section}]"] + [line(f, getattr(mod, f.name)) for f in _numeric_fields(mod)]
+    a = p.axles
+    for i, name in enumerate(a.names):
+        out += ["", "[[axles]]", f'name = "{name}"', f'unit = "{UNIT_NAMES[a.unit[i]]}"',
+                f"steered = {str(a.steered[i]).lower()}", f"driven = {str(a.driven[i]).lower()}"]
+        out += [line(f, np.asarray(getattr(a, f.name))[i]) for f in _numeric_fields(a)]
+    return "\n".join(out) + "\n"
+
+
+def params_from_toml(text: str, *, source: str = "<string>") -> TruckParams:
+    """Parse a parameter file (see the module docstring) and validate it."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"{source}: not valid TOML: {e}") from None
+    p = TruckParams.nominal()
+    known_top = {f.name for f in _numeric_fields(p)} | {"tractor", "trailer", "fifth_wheel",
+                                                        "axles"}
+    for key in data:
+        if key not in known_top:
+            raise ParameterError(f"{source}: unknown key {key!r}")
+    for f in _numeric_fields(p):
+        if f.name in data:
+            p = p.set(f.name, _number(data[f.name], f.name, f.metadata["unit"], source))
+    for section in ("tractor", "trailer", "fifth_wheel"):
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ParameterError(f"{source}: [{section}] must be a table")
+        fields = {f.name: f for f in _numeric_fields(getattr(p, section))}
+        for key, value in table.items():
+            if key not in fields:
+                raise ParameterError(f"{source}: unknown key {section}.{key}")
+            p = p.set(f"{section}.{key}", _number(value, f"{section}.{key}",
+                                                  fields[key].metadata["unit"], source))
+    if "axles" in data:
+        p = dataclasses.replace(p, axles=_axles_from_tables(data["axles"], source))
+    return p.validate()
+
+
+def _number(v, name, unit, source):
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ParameterError(f"{source}: {name} must be a number [{unit}], got {v!r}")
+    return float(v)
+
+
+def _axles_from_tables(tables, source) -> AxleGroups:
+    if not isinstance(tables, list) or not tables:
+        raise ParameterError(f"{source}: [[axles]] must be a non-empty array of tables")
+    fields = {f.name: f for f in _numeric_fields(TruckParams.nominal().axles)}
+    cols = {k: [] for k in (*_AXLE_STRUCT, *fields)}
+    for i, t in enumerate(tables):
+        where = f"{source}: axle group {i + 1} ({t.get('name', '?')})"
+        for key in t:
+            if key not in cols:
+                raise ParameterError(f"{where}: unknown key {key!r}")
+        missing = [k for k in cols if k not in t]
+        if missing:
+            raise ParameterError(f"{where}: missing {', '.join(missing)}")
+        if t["unit"] not in UNIT_NAMES:
+            raise ParameterError(f"{where}: unit must be 'tractor' or 'trailer', got {t['unit']!r}")
+        for key in ("steered", "driven"):
+            if not isinstance(t[key], bool):
+                raise ParameterError(f"{where}: {key} must be true or false")
+        cols["name"].append(str(t["name"]))
+        cols["unit"].append(UNIT_NAMES.index(t["unit"]))
+        cols["steered"].append(t["steered"])
+        cols["driven"].append(t["driven"])
+        for key, f in fields.items():
+            cols[key].append(_number(t[key], f"axles.{t['name']}.{key}", f.metadata["unit"],
+                                     source))
+    return AxleGroups(names=tuple(cols.pop("name")), unit=tuple(cols.pop("unit")),
+                      steered=tuple(cols.pop("steered")), driven=tuple(cols.pop("driven")),
+                      **{k: np.asarray(v) for k, v in cols.items()})
+
+
+def load_params(path: str | os.PathLike) -> TruckParams:
+    """Read and validate a TOML parameter file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ParameterError(f"cannot read parameter file {path}: {e.strerror}") from None
+    return params_from_toml(text, source=str(path))
+
+
+def _atomic(path: str | os.PathLike, write) -> Path:
+    """Write through a temporary file in the same folder, then rename: a reader never sees a
+    half-written file, and an interrupted write leaves the old file (or none)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save_params(params: TruckParams, path: str | os.PathLike) -> Path:
+    """Write the parameter set as TOML (atomically)."""
+    text = params_to_toml(params).encode()
+    return _atomic(path, lambda fh: fh.write(text))
+
+
+def save_npz(path: str | os.PathLike, columns: dict[str, np.ndarray], metadata: dict) -> Path:
+    """Write named arrays and a JSON `metadata` entry to an npz file (atomically, no pickle:
+    read back with `np.load(path)` and `json.loads(str(f["metadata"]))`)."""
+    arrays = {k: np.asarray(v) for k, v in columns.items()}
+    if "metadata" in arrays:
+        raise ValueError("'metadata' is reserved for the JSON metadata entry")
+    arrays["metadata"] = np.asarray(json.dumps(metadata, indent=1, sort_keys=True))
+    return _atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
+
+
+def save_figure(fig, path: str | os.PathLike, **kwargs) -> Path:
+    """Save a matplotlib figure atomically (format from the suffix)."""
+    fmt = Path(path).suffix.lstrip(".") or "png"
+    return _atomic(path, lambda fh: fig.savefig(fh, format=fmt, **kwargs))
