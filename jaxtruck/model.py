@@ -267,7 +267,10 @@ class TractorSemitrailer(eqx.Module):
     def mass_and_forcing(self, x, u, params: TruckParams):
         """(M_u, f_u): the 8x8 mass matrix and forcing of the generalised speeds
         (vx, vy, rates of tractor, rates of trailer), `model.md` 2.5 (production form)."""
-        ev = self._evaluate(x, u, params)
+        return self._assemble(self._evaluate(x, u, params))
+
+    @staticmethod
+    def _assemble(ev):
         dtype = ev.f_b.dtype
         M = jnp.zeros((8, 8), dtype)
         f = jnp.zeros(8, dtype)
@@ -284,10 +287,11 @@ class TractorSemitrailer(eqx.Module):
         rates = x[SL_RATES]
         return jnp.concatenate([a, ev.pos_dot, r.reshape(6), rates, ev.alpha_dot])
 
-    def mass_matrix(self, x, params: TruckParams):
-        """M(x, p) of the paper's implicit form (`model.md` 2.10), n x n."""
-        M_u, _ = self.mass_and_forcing(x, jnp.zeros(3, x.dtype), params)
-        return self._full_mass(M_u, self._evaluate(x, jnp.zeros(3, x.dtype), params), x)
+    def mass_matrix(self, x, u, params: TruckParams):
+        """M of the paper's implicit form (`model.md` 2.10), n x n. It depends on the steering
+        input too, through the wheel speeds sigma / v_x,n of the steered tyres."""
+        ev = self._evaluate(x, u, params)
+        return self._full_mass(self._assemble(ev)[0], ev, x)
 
     def _full_mass(self, M_u, ev, x):
         n = x.shape[0]
@@ -300,11 +304,8 @@ class TractorSemitrailer(eqx.Module):
         """The paper's implicit residual F(x, x', u, p, t) = M(x, p) x' - f(x, u, p, t)
         (`model.md` 2.10): zero exactly when x' is the vector field."""
         ev = self._evaluate(x, u, params)
-        M_u = self.mass_and_forcing(x, u, params)[0]
+        M_u, f_u = self._assemble(ev)
         M = self._full_mass(M_u, ev, x)
-        f_u = jnp.zeros(8, x.dtype)
-        for b in (TRACTOR, TRAILER):
-            f_u = f_u.at[_BODY_SPEEDS[b]].add(ev.f_b[b])
         f = jnp.concatenate([f_u[:2], ev.pos_dot, f_u[2:], x[SL_RATES],
                              ev.slip_mass * ev.alpha_dot])
         return M @ xdot - f

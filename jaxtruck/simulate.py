@@ -75,7 +75,8 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
              solver: dfx.AbstractSolver | None = None, rtol: float = 1e-6, atol: float = 1e-8,
              stepsize_controller: dfx.AbstractStepSizeController | None = None,
              dt0: float | None = None, ts=None, max_steps: int = 16_384,
-             adjoint: dfx.AbstractAdjoint | None = None, throw: bool = True) -> Trajectory:
+             adjoint: dfx.AbstractAdjoint | None = None, throw: bool = True,
+             validate: bool = True) -> Trajectory:
     """Simulate `scenario` with `model` and `params`.
 
     **Arguments:**
@@ -94,10 +95,13 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
       `diffrax.ForwardMode()` for `jax.jacfwd`.
     - `throw`: raise on solver failure. Under `vmap` pass `throw=False` and read
       `Trajectory.success`, so one failed sample never fails the batch.
+    - `validate`: check `params` first (skipped for traced values). `False` admits idealised
+      sets that validation rejects, such as zero tyre stiffness for an energy test.
 
     **Returns:** a `Trajectory`.
     """
-    params.validate()
+    if validate:
+        params.validate()
     controller = scenario.controller if controller is None else controller
     solver = dfx.Tsit5() if solver is None else solver
     if stepsize_controller is None:
