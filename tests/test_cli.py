@@ -1,0 +1,53 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+import jaxtruck as jt
+
+
+def _run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "jaxtruck.cli", *args], capture_output=True,
+                          text=True, timeout=600, cwd=cwd)
+
+
+def test_simulate_writes_npz_with_every_name_and_metadata(tmp_path):
+    p_file = tmp_path / "truck.toml"
+    r = _run("params", "--set", "axles.trailer.C_alpha=3.5e5")
+    assert r.returncode == 0, r.stderr
+    p_file.write_text(r.stdout)
+    out, png = tmp_path / "run.npz", tmp_path / "run.png"
+    r = _run("simulate", "--scenario", "ramp-steer", "--params", str(p_file), "--set",
+             "trailer.m=35000", "--out", str(out), "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    assert png.stat().st_size > 10_000
+    with np.load(out) as f:  # no pickle needed
+        keys = set(f.files)
+        for name in ("t", *jt.STATE_NAMES, *jt.INPUT_NAMES, "LTR_t", "LTR_s", "ay_t", "ay_s",
+                     "articulation", "hitch_x", "hitch_y", "Fz_front_L", "lift_off_drive_L"):
+            assert name in keys, name
+        assert f["t"].shape == f["vx"].shape == (501,)
+        meta = json.loads(str(f["metadata"]))
+        vx = f["vx"]
+    assert meta["versions"]["jax"] and meta["solver"]["name"] == "Tsit5"
+    q = jt.params_from_toml(meta["params_toml"])
+    assert float(q.trailer.m) == 35000 and float(q.get("axles.trailer.C_alpha")) == 3.5e5
+    assert np.abs(vx * 3.6 - 50).max() < 1.5
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary files
+
+
+def test_bad_override_is_a_clear_error(tmp_path):
+    r = _run("simulate", "--set", "trailer.m=-3", "--out", str(tmp_path / "x.npz"))
+    assert r.returncode == 2
+    assert "trailer.m = -3.0 [kg] must be > 0" in r.stderr
+    assert not (tmp_path / "x.npz").exists()
+    r = _run("params", "--set", "trailer.mass=3")
+    assert r.returncode == 2 and "unknown parameter 'trailer.mass'" in r.stderr
+
+
+def test_params_prints_toml_that_reads_back():
+    r = _run("params")
+    assert r.returncode == 0
+    q = jt.params_from_toml(r.stdout)
+    assert float(q.trailer.Izz) == 1.5e5 and q.axles.names == ("front", "drive", "trailer")
