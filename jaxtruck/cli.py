@@ -24,7 +24,6 @@ def _cmd_simulate(args):
     import diffrax
     import jax
 
-
     from . import __version__
     from .io import params_to_toml, save_figure, save_npz
     from .model import TractorSemitrailer

@@ -32,7 +32,6 @@ from .params import (
 )
 
 
-
 def _fmt(v: float) -> str:
     """A float as a TOML number with 12 significant digits (round-trips any float32 value and
     every hand-written float64 value)."""

@@ -199,10 +199,10 @@ class TractorSemitrailer(eqx.Module):
         h_b = m[:, None] * _tmv(V, a0) + jnp.pad(_tmv(A, tau0), ((0, 0), (2, 0)))
 
         # --- stations: suspension (model.md 2.6(b))
-        bn = lay.body
         xn, sn = jnp.repeat(ax.x, 2), lay.side
         wn, trk = jnp.repeat(ax.w, 2), jnp.repeat(ax.b, 2)
-        dz, l_roll, l_pitch = forces.suspension_deflection(xn, sn, wn, lay.spread(roll), lay.spread(pitch))
+        dz, l_roll, l_pitch = forces.suspension_deflection(xn, sn, wn, lay.spread(roll),
+                                                           lay.spread(pitch))
         dz_rate = l_roll * lay.spread(droll) + l_pitch * lay.spread(dpitch)
         F0 = params.static_preloads()
         Fs = forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2), dz, dz_rate)
@@ -237,7 +237,8 @@ class TractorSemitrailer(eqx.Module):
 
         # --- generalised forces per body, speeds (vx, vy, droll, dpitch, dyaw)
         q_roll, q_pitch = forces.gravity(m, g, x_G, hz, roll, pitch)
-        q_roll = (q_roll + lay.sum(Fs * l_roll) + forces.anti_roll(jnp.sum(lay.S_axle * ax.k_arb, -1), roll)
+        k_arb = jnp.sum(lay.S_axle * ax.k_arb, -1)  # per body
+        q_roll = (q_roll + lay.sum(Fs * l_roll) + forces.anti_roll(k_arb, roll)
                   + forces.fifth_wheel(params.fifth_wheel.k5, params.fifth_wheel.c5, roll, droll))
         q_pitch = q_pitch + lay.sum(Fs * l_pitch)
         Q_lin = _tmv(PH, F_tyre + F_a)

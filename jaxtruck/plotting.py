@@ -3,6 +3,7 @@ the CLI, that imports matplotlib)."""
 
 import matplotlib
 
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np

@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import ROUNDOFF, perturbed_state
 
 import jaxtruck as jt
+from helpers import ROUNDOFF, perturbed_state
 from jaxtruck import TractorSemitrailer, TruckParams, rhs, straight_running
 
 

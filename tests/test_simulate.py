@@ -1,4 +1,3 @@
-import json
 import logging
 import os
 import subprocess
@@ -10,9 +9,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import central_diff
 
 import jaxtruck as jt
+from helpers import central_diff
 from jaxtruck import TractorSemitrailer, TruckParams
 
 
