@@ -9,23 +9,22 @@ Generalised forces are returned for the Euler-angle speeds of the body (`model.m
 import jax.numpy as jnp
 
 
-def gravity(m, g, x_G, hz, roll, pitch):
+def gravity(m, g, x_G, hz, cf, sf, ct, st):
     """Gravity on a sprung body, `model.md` 2.6(a): (Q_roll, Q_pitch) [N m].
 
     With the CoG at body coordinates (x_G, 0, hz) from H (hz = h - h_H), its height above H is
     z_G = -x_G sin(theta) + hz cos(phi) cos(theta); Q = -m g dz_G/dq gives the destabilising
-    roll term m g hz sin(phi) cos(theta) and the static pitch moment m g x_G.
+    roll term m g hz sin(phi) cos(theta) and the static pitch moment m g x_G. `cf, sf, ct, st`
+    are cos and sin of roll phi and pitch theta.
     """
-    cf, sf, ct, st = jnp.cos(roll), jnp.sin(roll), jnp.cos(pitch), jnp.sin(pitch)
     return m * g * hz * sf * ct, m * g * (x_G * ct + hz * cf * st)
 
 
-def suspension_deflection(x, side, w, roll, pitch):
+def suspension_deflection(x, side, w, cf, sf, ct, st):
     """Spring deflection relative to the static state, `model.md` 2.6(b):
     dz = -x sin(theta) + s w/2 sin(phi) cos(theta) [m], and its partials (d dz/d phi,
     d dz/d theta) [m/rad], which are also the levers of the spring force in the roll and pitch
-    rows."""
-    cf, sf, ct, st = jnp.cos(roll), jnp.sin(roll), jnp.cos(pitch), jnp.sin(pitch)
+    rows. `cf, sf, ct, st` are cos and sin of the body's roll and pitch at each station."""
     half = side * w / 2
     dz = -x * st + half * sf * ct
     return dz, half * cf * ct, -x * ct - half * sf * st

@@ -48,50 +48,113 @@ def cross(a, b):
 
 
 # ---------------------------------------------------------------- unit-frame form
-class UnitFrames:
-    """Frame quantities of both sprung bodies in their own unsprung frames (leading axis 2).
+# 3-vectors are tuples of arrays (one array per component, over the two bodies or the tyre
+# stations), matrices tuples of rows. A Python float 0.0 or 1.0 entry is a structural constant
+# that these helpers fold away while tracing, so XLA never sees an operation on a structural
+# zero, and every operation is elementwise over bodies / stations (and over a `vmap` batch),
+# which XLA fuses into a few loops. This is how the production model avoids the dense products
+# with structural zeros of a naive AD formulation (`performance.md`).
+def _const(x, c):
+    return isinstance(x, float) and x == c
 
-    `R` is R_y(theta) R_x(phi) (the sprung frame seen from the unsprung one), `e_roll` the roll
-    axis (the body x axis), `rot_axes` the partial angular velocities `(e_roll, e_y, e_Z)` as
-    the columns of a 3x3 matrix, `omega` the angular velocity and `omega_dot0` its
-    velocity-dependent part (`model.md` 2.3), all in U_i components.
+
+def mul(a, b):
+    """a * b with structural zeros and ones folded."""
+    if _const(a, 0.0) or _const(b, 0.0):
+        return 0.0
+    if _const(a, 1.0):
+        return b
+    if _const(b, 1.0):
+        return a
+    return a * b
+
+
+def add(*terms):
+    """Sum of the terms, structural zeros dropped."""
+    terms = [t for t in terms if not _const(t, 0.0)]
+    if not terms:
+        return 0.0
+    out = terms[0]
+    for t in terms[1:]:
+        out = out + t
+    return out
+
+
+def vadd(*vectors):
+    """Sum of 3-vectors."""
+    return tuple(add(*c) for c in zip(*vectors))
+
+
+def neg(a):
+    return 0.0 if _const(a, 0.0) else -a
+
+
+def sub(a, b):
+    return add(a, neg(b))
+
+
+def dot(a, b):
+    """a . b of two 3-vectors."""
+    return add(*(mul(x, y) for x, y in zip(a, b)))
+
+
+def cross(a, b):
+    """a x b of two 3-vectors."""
+    return (sub(mul(a[1], b[2]), mul(a[2], b[1])), sub(mul(a[2], b[0]), mul(a[0], b[2])),
+            sub(mul(a[0], b[1]), mul(a[1], b[0])))
+
+
+def scale(c, a):
+    """c * a for a scalar c and a 3-vector a."""
+    return tuple(mul(c, x) for x in a)
+
+
+def matvec(M, v):
+    """M v for a 3x3 matrix given as rows."""
+    return tuple(dot(row, v) for row in M)
+
+
+def transpose(M):
+    return tuple(zip(*M))
+
+
+def matmul(A, B):
+    Bt = transpose(B)
+    return tuple(tuple(dot(row, col) for col in Bt) for row in A)
+
+
+class UnitFrames:
+    """Frame quantities of both sprung bodies in their own unsprung frames (components are
+    arrays over the two bodies).
+
+    `R` is R_y(theta) R_x(phi) (the sprung frame seen from the unsprung one), `axes` the partial
+    angular velocities `(e_roll, e_y, e_Z)` of the speeds (droll, dpitch, dyaw), `omega` the
+    angular velocity and `omega_dot0` its velocity-dependent part (`model.md` 2.3).
     """
 
-    def __init__(self, roll, pitch, rates):
-        # rates: (2, 3) = (droll, dpitch, dyaw) per body
-        cf, sf, ct, st = jnp.cos(roll), jnp.sin(roll), jnp.cos(pitch), jnp.sin(pitch)
-        self.cos_roll, self.sin_roll, self.cos_pitch, self.sin_pitch = cf, sf, ct, st
-        z, o = jnp.zeros_like(cf), jnp.ones_like(cf)
-        self.R = jnp.stack([jnp.stack([ct, st * sf, st * cf], -1),
-                            jnp.stack([z, cf, -sf], -1),
-                            jnp.stack([-st, ct * sf, ct * cf], -1)], -2)
-        self.e_roll = jnp.stack([ct, z, -st], -1)
-        e_y = jnp.stack([z, o, z], -1)
-        e_z = jnp.stack([z, z, o], -1)
-        self.rot_axes = jnp.stack([self.e_roll, e_y, e_z], -1)  # (2, 3, 3), columns
-        dphi, dth, dpsi = rates[..., 0], rates[..., 1], rates[..., 2]
-        self.omega = jnp.stack([dphi * ct, dth, dpsi - dphi * st], -1)
-        # omega_dot0 = dpsi dtheta (e_Z x e_y) + dphi (dpsi e_Z + dtheta e_y) x e_roll
-        w = jnp.stack([z, dth, dpsi], -1)
-        self.omega_dot0 = jnp.stack([-dpsi * dth, z, z], -1) + dphi[..., None] * cross(
-            w, self.e_roll)
+    def __init__(self, cos_roll, sin_roll, cos_pitch, sin_pitch, droll, dpitch, dyaw):
+        cf, sf, ct, st = cos_roll, sin_roll, cos_pitch, sin_pitch
+        self.R = ((ct, st * sf, st * cf), (0.0, cf, -sf), (-st, ct * sf, ct * cf))
+        e_roll = (ct, 0.0, -st)
+        self.axes = (e_roll, (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        self.omega = (droll * ct, dpitch, dyaw - droll * st)
+        # omega_dot0 = dpsi dtheta (e_Z x e_y) + dphi (dtheta e_y + dpsi e_Z) x e_roll
+        self.omega_dot0 = tuple(add(p, q) for p, q in zip(
+            (-dyaw * dpitch, 0.0, 0.0), scale(droll, cross((0.0, dpitch, dyaw), e_roll))))
 
 
-def hitch_velocity_partials(articulation):
-    """Partial velocities of the hitch with respect to (vx, vy) in each unit's frame, shape
-    (2, 3, 2). The trailer sees the tractor-frame components rotated by R_z(Gamma)
-    (`model.md` 2.3)."""
-    cg, sg = jnp.cos(articulation), jnp.sin(articulation)
-    o, z = jnp.ones_like(cg), jnp.zeros_like(cg)
-    tractor = jnp.stack([jnp.stack([o, z], -1), jnp.stack([z, o], -1), jnp.stack([z, z], -1)], -2)
-    trailer = jnp.stack([jnp.stack([cg, -sg], -1), jnp.stack([sg, cg], -1),
-                         jnp.stack([z, z], -1)], -2)
-    return jnp.stack([tractor, trailer], 0)
+def hitch_partials(cos_art, sin_art):
+    """Partial velocities of the hitch with respect to (vx, vy), in each unit's frame, from the
+    cosine and sine of the articulation angle: the trailer sees the tractor-frame components
+    rotated by R_z(Gamma) (`model.md` 2.3)."""
+    c = jnp.stack([jnp.ones_like(cos_art), cos_art])
+    s = jnp.stack([jnp.zeros_like(sin_art), sin_art])
+    return (c, s, 0.0), (-s, c, 0.0)
 
 
-def cog_ground_velocity(vx, vy, yaw, yaw_rate, x_G):
-    """d/dt of the CoG ground positions (x_t, y_t, x_s, y_s), `model.md` 2.8."""
-    c, s = jnp.cos(yaw), jnp.sin(yaw)  # (2,)
+def cog_ground_velocity(vx, vy, c, s, yaw_rate, x_G):
+    """d/dt of the CoG ground positions (x_t, y_t, x_s, y_s), `model.md` 2.8; `c`, `s` are
+    the cosines and sines of the two yaw angles."""
     vhx = vx * c[0] - vy * s[0]
     vhy = vx * s[0] + vy * c[0]
     return jnp.stack([vhx - yaw_rate[0] * x_G[0] * s[0], vhy + yaw_rate[0] * x_G[0] * c[0],

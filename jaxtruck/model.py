@@ -97,52 +97,30 @@ def _body_params(params: TruckParams):
     return m, x_G, h - params.h_H, inertia, st("cdA"), st("x_a"), st("h_a") - params.h_H
 
 
-def _mv(A, x):
-    """A @ x over the last two / last axis, as broadcast-multiply-and-sum: XLA on CPU fuses
-    these, while tiny batched `dot` ops each become a separate, slow kernel."""
-    return jnp.matmul(A, x[..., None])[..., 0]
+def _materialise(v):
+    """`v`, computed once: a product with the identity is a `dot`, which XLA does not fuse into
+    its consumers, so they read `v` instead of re-evaluating the (transcendental) expression
+    that made it. (`lax.optimization_barrier` does not survive XLA's CPU pipeline here.)"""
+    return v @ jnp.eye(v.shape[-1], dtype=v.dtype)
 
 
-def _tmv(A, x):
-    """A^T @ x (batched, fusable)."""
-    return jnp.matmul(jnp.swapaxes(A, -1, -2), x[..., None])[..., 0]
-
-
-def _mm(A, B):
-    """A @ B (batched, fusable)."""
-    return jnp.matmul(A, B)
-
-
-def _tmm(A, B):
-    """A^T @ B (batched, fusable)."""
-    return jnp.matmul(jnp.swapaxes(A, -1, -2), B)
-
-
-def _inv3_sym(D):
-    """Inverse of a batch of symmetric 3x3 matrices by the adjugate (elementwise, fusable)."""
-    a, b, c = D[..., 0, 0], D[..., 0, 1], D[..., 0, 2]
-    d, e, f = D[..., 1, 1], D[..., 1, 2], D[..., 2, 2]
+def _inv3_sym(a, b, c, d, e, f):
+    """Entries (00, 01, 02, 11, 12, 22) of the inverse of the symmetric matrix
+    [[a, b, c], [b, d, e], [c, e, f]], by the adjugate (elementwise)."""
     A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
     E, F, I = a * f - c * c, b * c - a * e, a * d - b * b
-    det = a * A + b * B + c * C
-    return jnp.stack([jnp.stack([A, B, C], -1), jnp.stack([B, E, F], -1),
-                      jnp.stack([C, F, I], -1)], -2) / det[..., None, None]
+    inv_det = 1.0 / (a * A + b * B + c * C)
+    return A * inv_det, B * inv_det, C * inv_det, E * inv_det, F * inv_det, I * inv_det
 
 
-class _Eval(eqx.Module):
-    """Everything one evaluation of the model computes (shared by rhs, outputs, residual)."""
+class _Eval:
+    """What one evaluation of the model computes, shared by the vector field, the outputs and
+    the residual. Body quantities are arrays over (tractor, trailer); `M` holds the upper
+    triangle of each body's 5x5 mass matrix in its speeds (vx, vy, droll, dpitch, dyaw), keyed
+    by (k, l), `f` its forcing Q - h."""
 
-    M_b: jax.Array  # (2, 5, 5) per-body mass matrices
-    f_b: jax.Array  # (2, 5) per-body forcing Q - h
-    V: jax.Array  # (2, 3, 5) CoG partial velocities, unit frames
-    a0: jax.Array  # (2, 3) CoG bias accelerations, unit frames
-    pos_dot: jax.Array
-    alpha_dot: jax.Array
-    slip_mass: jax.Array  # sigma / v_eff per station
-    fz: jax.Array
-    fz_raw: jax.Array
-    fy: jax.Array
-    vx_n: jax.Array
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
 
 
 class TractorSemitrailer(eqx.Module):
@@ -169,143 +147,160 @@ class TractorSemitrailer(eqx.Module):
         ax = params.axles
         lay = _Layout(ax)
         vx, vy = x[I_VX], x[I_VY]
-        rates = x[SL_RATES].reshape(2, 3)
-        angles = x[SL_ANGLES].reshape(2, 3)
-        roll, pitch, yaw = angles[:, 0], angles[:, 1], angles[:, 2]
-        droll, dpitch, dyaw = rates[:, 0], rates[:, 1], rates[:, 2]
+        r6, a6 = x[SL_RATES], x[SL_ANGLES]
+        droll, dpitch, dyaw = r6[0::3], r6[1::3], r6[2::3]  # (tractor, trailer)
+        roll, pitch, yaw = a6[0::3], a6[1::3], a6[2::3]
         alpha = x[SL_ALPHA]
-        m, x_G, hz, inertia, cdA, x_a, hz_a = _body_params(params)
-        g = params.g
+        t, s = params.tractor, params.trailer
+        body = lambda name: jnp.stack([getattr(t, name), getattr(s, name)])
+        m, x_G, hz = body("m"), body("x_G"), body("h") - params.h_H
+
+        # every angle's cosine and sine, computed once. `_materialise` stops XLA from
+        # recomputing them inside each of the ~30 fusions that use them (it does, and the
+        # transcendentals then dominate the cost of a batched call)
+        ang = jnp.concatenate([roll, pitch, yaw, jnp.stack([yaw[0] - yaw[1], u[0]])])
+        cos, sin = _materialise(jnp.cos(ang)), _materialise(jnp.sin(ang))
+        cf, ct, cy = cos[0:2], cos[2:4], cos[4:6]
+        sf, st, sy = sin[0:2], sin[2:4], sin[4:6]
+        cos_art, sin_art, cos_d, sin_d = cos[6], sin[6], cos[7], sin[7]
 
         # --- kinematics of both bodies in their unit frames (model.md 2.3, 2.4)
-        fr = kin.UnitFrames(roll, pitch, rates)
-        PH = kin.hitch_velocity_partials(yaw[0] - yaw[1])  # (2, 3, 2)
-        VH = _mv(PH, jnp.stack([vx, vy]))  # (2, 3)
-        zeros = jnp.zeros_like(x_G)
-        rG = _mv(fr.R, jnp.stack([x_G, zeros, hz], -1))
-        axes = jnp.swapaxes(fr.rot_axes, -1, -2)  # (2, 3 axes, 3 comps)
-        V = jnp.concatenate([PH, jnp.swapaxes(kin.cross(axes, rG[:, None, :]), -1, -2)], -1)
-        IE = _mm(_mm(fr.R, inertia), jnp.swapaxes(fr.R, -1, -2))
-        A = fr.rot_axes
-        M_b = m[:, None, None] * _tmm(V, V)
-        M_rot = _tmm(A, _mm(IE, A))
-        M_b = M_b + jnp.pad(M_rot, ((0, 0), (2, 0), (2, 0)))
-        # bias accelerations
+        fr = kin.UnitFrames(cf, sf, ct, st, droll, dpitch, dyaw)
+        c_vx, c_vy = kin.hitch_partials(cos_art, sin_art)
+        vH = kin.vadd(kin.scale(vx, c_vx), kin.scale(vy, c_vy))
+        rG = kin.matvec(fr.R, (x_G, 0.0, hz))
+        # partial velocities of the CoG and partial angular velocities, speeds k = 0..4
+        cols = (c_vx, c_vy) + tuple(kin.cross(e, rG) for e in fr.axes)
+        inertia = ((body("Ixx"), 0.0, -body("Ixz")), (0.0, body("Iyy"), 0.0),
+                   (-body("Ixz"), 0.0, body("Izz")))
+        IE = kin.matmul(kin.matmul(fr.R, inertia), kin.transpose(fr.R))
+        IE_axes = [kin.matvec(IE, e) for e in fr.axes]
+        M = {}
+        for k in range(5):
+            for l in range(k, 5):
+                M[k, l] = kin.mul(m, kin.dot(cols[k], cols[l]))
+                if k >= 2:
+                    M[k, l] = kin.add(M[k, l], kin.dot(fr.axes[k - 2], IE_axes[l - 2]))
+        # bias accelerations (model.md 2.5): a0 of the CoG, tau0 of the rotation
         w = fr.omega
-        ezxv = jnp.stack([-VH[:, 1], VH[:, 0], zeros], -1)
-        a0 = dyaw[0] * ezxv + kin.cross(fr.omega_dot0, rG) + kin.cross(w, kin.cross(w, rG))
-        Iw = _mv(IE, w)
-        tau0 = _mv(IE, fr.omega_dot0) + kin.cross(w, Iw)
-        h_b = m[:, None] * _tmv(V, a0) + jnp.pad(_tmv(A, tau0), ((0, 0), (2, 0)))
+        a0 = kin.vadd(kin.scale(dyaw[0], (kin.neg(vH[1]), vH[0], 0.0)),
+                      kin.cross(fr.omega_dot0, rG), kin.cross(w, kin.cross(w, rG)))
+        tau0 = kin.vadd(kin.matvec(IE, fr.omega_dot0), kin.cross(w, kin.matvec(IE, w)))
 
         # --- stations: suspension (model.md 2.6(b))
         xn, sn = jnp.repeat(ax.x, 2), lay.side
         wn, trk = jnp.repeat(ax.w, 2), jnp.repeat(ax.b, 2)
-        dz, l_roll, l_pitch = forces.suspension_deflection(xn, sn, wn, lay.spread(roll),
-                                                           lay.spread(pitch))
+        dz, l_roll, l_pitch = forces.suspension_deflection(
+            xn, sn, wn, lay.spread(cf), lay.spread(sf), lay.spread(ct), lay.spread(st))
         dz_rate = l_roll * lay.spread(droll) + l_pitch * lay.spread(dpitch)
         F0 = params.static_preloads()
         Fs = forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2), dz, dz_rate)
 
         # --- tyres (model.md 2.6(e))
-        delta = lay.steered * u[0]
+        cd = 1.0 + lay.steered * (cos_d - 1.0)  # cos and sin of each wheel's steering angle
+        sd = lay.steered * sin_d
         kappa = lay.drive_left * u[1] + lay.drive_right * u[2]
         dyaw_n = lay.spread(dyaw)
-        vQx = lay.spread(VH[:, 0]) - dyaw_n * sn * trk / 2
-        vQy = lay.spread(VH[:, 1]) + dyaw_n * xn
-        vx_n, vy_n = wheel_velocity(vQx, vQy, delta)
+        vQx = lay.spread(vH[0]) - dyaw_n * sn * trk / 2
+        vQy = lay.spread(vH[1]) + dyaw_n * xn
+        vx_n, vy_n = wheel_velocity(vQx, vQy, cd, sd)
         sigma = jnp.repeat(ax.sigma, 2)
         alpha_dot = self.tyre.slip_rate(alpha, vx_n, vy_n, sigma, self.v_min)
-        slip_mass = sigma / jnp.maximum(vx_n, self.v_min)
         C_alpha, C_kappa = jnp.repeat(ax.C_alpha, 2), jnp.repeat(ax.C_kappa, 2)
-        cd, sd = jnp.cos(delta), jnp.sin(delta)
-        fy_lin = C_alpha * alpha
-        Fy_axle = jnp.repeat((fy_lin * cd).reshape(-1, 2).sum(-1), 2)
+        Fy_axle = jnp.repeat((C_alpha * alpha * cd).reshape(-1, 2).sum(-1), 2)
         arb_roll = jnp.repeat(ax.k_arb * lay.spread_axles(roll), 2)
         fz, fz_raw = forces.normal_loads(F0, Fs - F0, sn, wn, trk, arb_roll, params.h_H, Fy_axle)
         fx, fy = self.tyre.forces(alpha, kappa, fz, C_alpha, C_kappa, params.mu)
         fx = fx + forces.rolling_resistance(params.c1, params.c2, vx_n, fz, self.v_sign)
         FxU, FyU = cd * fx - sd * fy, sd * fx + cd * fy
-        F_tyre = jnp.stack([lay.sum(FxU), lay.sum(FyU), zeros], -1)  # (2, 3)
         Mz_tyre = lay.sum(xn * FyU - sn * trk / 2 * FxU)
 
         # --- aerodynamic drag on each sprung body (model.md 2.6(f))
-        r_a = _mv(fr.R, jnp.stack([x_a, zeros, hz_a], -1))
-        v_r = VH[:, 0] + kin.cross(w, r_a)[:, 0]
-        F_a = jnp.stack([forces.aero_drag(params.rho, cdA, v_r), zeros, zeros], -1)
-        M_a = kin.cross(r_a, F_a)
+        r_a = kin.matvec(fr.R, (body("x_a"), 0.0, body("h_a") - params.h_H))
+        Fa = forces.aero_drag(params.rho, body("cdA"), vH[0] + kin.cross(w, r_a)[0])
+        M_a = kin.cross(r_a, (Fa, 0.0, 0.0))  # moment about H
 
-        # --- generalised forces per body, speeds (vx, vy, droll, dpitch, dyaw)
-        q_roll, q_pitch = forces.gravity(m, g, x_G, hz, roll, pitch)
+        # --- generalised forces per body and speed, f = Q - h
+        F_lin = (lay.sum(FxU) + Fa, lay.sum(FyU), 0.0)
+        q_roll, q_pitch = forces.gravity(m, params.g, x_G, hz, cf, sf, ct, st)
         k_arb = jnp.sum(lay.S_axle * ax.k_arb, -1)  # per body
         q_roll = (q_roll + lay.sum(Fs * l_roll) + forces.anti_roll(k_arb, roll)
                   + forces.fifth_wheel(params.fifth_wheel.k5, params.fifth_wheel.c5, roll, droll))
-        q_pitch = q_pitch + lay.sum(Fs * l_pitch)
-        Q_lin = _tmv(PH, F_tyre + F_a)
-        Q_rot = _tmv(A, M_a) + jnp.stack([q_roll, q_pitch, Mz_tyre], -1)
-        f_b = jnp.concatenate([Q_lin, Q_rot], -1) - h_b
+        q_direct = (q_roll, q_pitch + lay.sum(Fs * l_pitch), Mz_tyre)
+        f = [kin.dot(cols[k], F_lin) - kin.mul(m, kin.dot(cols[k], a0)) for k in (0, 1)]
+        f += [kin.dot(e, M_a) + q - kin.dot(e, tau0) - kin.mul(m, kin.dot(c, a0))
+              for e, q, c in zip(fr.axes, q_direct, cols[2:])]
 
-        pos_dot = kin.cog_ground_velocity(vx, vy, yaw, dyaw, x_G)
-        return _Eval(M_b=M_b, f_b=f_b, V=V, a0=a0, pos_dot=pos_dot, alpha_dot=alpha_dot,
-                     slip_mass=slip_mass, fz=fz, fz_raw=fz_raw, fy=fy, vx_n=vx_n)
+        pos_dot = kin.cog_ground_velocity(vx, vy, cy, sy, dyaw, x_G)
+        return _Eval(M=M, f=f, cols=cols, a0=a0, pos_dot=pos_dot, alpha_dot=alpha_dot,
+                     slip_mass=sigma / jnp.maximum(vx_n, self.v_min), fz=fz, fz_raw=fz_raw,
+                     fy=fy, vx_n=vx_n, yaw=yaw, x_G=x_G, lay=lay)
 
     @staticmethod
-    def _solve(M_b, f_b):
-        """u' from the per-body blocks by block elimination (M_u is SPD)."""
-        B, D = M_b[:, 2:, :2], M_b[:, 2:, 2:]
-        Dinv = _inv3_sym(D)
-        DinvB = _mm(Dinv, B)  # (2, 3, 2)
-        Dinvf = _mv(Dinv, f_b[:, 2:])
-        S = (M_b[:, :2, :2] - _tmm(B, DinvB)).sum(0)
-        rhs = (f_b[:, :2] - _tmv(B, Dinvf)).sum(0)
+    def _solve(ev):
+        """u' by block elimination (M_u is SPD): each body's 3x3 rotational block is solved
+        given the hitch acceleration, which leaves a 2x2 Schur complement for (vx', vy')."""
+        M, f = ev.M, ev.f
+        B = [[M[j, 2 + i] for j in (0, 1)] for i in range(3)]  # rotation row i, speed j
+        Di = _inv3_sym(M[2, 2], M[2, 3], M[2, 4], M[3, 3], M[3, 4], M[4, 4])
+        Dinv = ((Di[0], Di[1], Di[2]), (Di[1], Di[3], Di[4]), (Di[2], Di[4], Di[5]))
+        DinvB = [[kin.add(*(kin.mul(Dinv[i][k], B[k][j]) for k in range(3))) for j in (0, 1)]
+                 for i in range(3)]
+        Dinvf = [kin.add(*(kin.mul(Dinv[i][k], f[2 + k]) for k in range(3))) for i in range(3)]
+        bsum = lambda v: v[0] + v[1]  # over the two bodies
+        S = {(j, l): bsum(M[min(j, l), max(j, l)]
+                          - kin.add(*(kin.mul(B[i][j], DinvB[i][l]) for i in range(3))))
+             for j in (0, 1) for l in (0, 1)}
+        g = [bsum(f[j] - kin.add(*(kin.mul(B[i][j], Dinvf[i]) for i in range(3)))) for j in (0, 1)]
         det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
-        a = jnp.stack([S[1, 1] * rhs[0] - S[0, 1] * rhs[1],
-                       S[0, 0] * rhs[1] - S[1, 0] * rhs[0]]) / det
-        r = Dinvf - _mv(DinvB, a)
-        return a, r  # hitch accelerations (2,), body Euler accelerations (2, 3)
+        a = ((S[1, 1] * g[0] - S[0, 1] * g[1]) / det, (S[0, 0] * g[1] - S[1, 0] * g[0]) / det)
+        r = [Dinvf[i] - DinvB[i][0] * a[0] - DinvB[i][1] * a[1] for i in range(3)]
+        return a, r  # hitch accelerations; (roll, pitch, yaw) accelerations over the bodies
 
     # ------------------------------------------------------------ public API
     def mass_and_forcing(self, x, u, params: TruckParams):
         """(M_u, f_u): the 8x8 mass matrix and forcing of the generalised speeds
         (vx, vy, rates of tractor, rates of trailer), `model.md` 2.5 (production form)."""
-        return self._assemble(self._evaluate(x, u, params))
+        return self._assemble(self._evaluate(x, u, params), x.dtype)
 
     @staticmethod
-    def _assemble(ev):
-        dtype = ev.f_b.dtype
+    def _assemble(ev, dtype):
+        full = lambda v: jnp.broadcast_to(jnp.asarray(v, dtype), (2,))
+        Mb = jnp.stack([jnp.stack([full(ev.M[min(k, l), max(k, l)]) for l in range(5)], -1)
+                        for k in range(5)], -2)  # (2, 5, 5)
+        fb = jnp.stack([full(v) for v in ev.f], -1)  # (2, 5)
         M = jnp.zeros((8, 8), dtype)
         f = jnp.zeros(8, dtype)
         for b in (TRACTOR, TRAILER):
             idx = _BODY_SPEEDS[b]
-            M = M.at[np.ix_(idx, idx)].add(ev.M_b[b])
-            f = f.at[idx].add(ev.f_b[b])
+            M = M.at[np.ix_(idx, idx)].add(Mb[b])
+            f = f.at[idx].add(fb[b])
         return M, f
 
     def vector_field(self, t, x, u, params: TruckParams):
         """x' = f(x, u) with the state layout of `jaxtruck.state`. `t` is unused (autonomous)."""
         ev = self._evaluate(x, u, params)
-        a, r = self._solve(ev.M_b, ev.f_b)
-        rates = x[SL_RATES]
-        return jnp.concatenate([a, ev.pos_dot, r.reshape(6), rates, ev.alpha_dot])
+        a, r = self._solve(ev)
+        return jnp.concatenate([jnp.stack(a), ev.pos_dot, jnp.stack(r, -1).reshape(6),
+                                x[SL_RATES], ev.alpha_dot])
 
     def mass_matrix(self, x, u, params: TruckParams):
         """M of the paper's implicit form (`model.md` 2.10), n x n. It depends on the steering
         input too, through the wheel speeds sigma / v_x,n of the steered tyres."""
         ev = self._evaluate(x, u, params)
-        return self._full_mass(self._assemble(ev)[0], ev, x)
+        return self._full_mass(self._assemble(ev, x.dtype)[0], ev, x)
 
     def _full_mass(self, M_u, ev, x):
         n = x.shape[0]
         speeds = np.array([I_VX, I_VY, *range(SL_RATES.start, SL_RATES.stop)])
         diag = jnp.ones(n, x.dtype).at[SL_ALPHA].set(ev.slip_mass)
-        M = jnp.diag(diag).at[np.ix_(speeds, speeds)].set(M_u)
-        return M
+        return jnp.diag(diag).at[np.ix_(speeds, speeds)].set(M_u)
 
     def residual(self, t, x, xdot, u, params: TruckParams):
         """The paper's implicit residual F(x, x', u, p, t) = M(x, p) x' - f(x, u, p, t)
         (`model.md` 2.10): zero exactly when x' is the vector field."""
         ev = self._evaluate(x, u, params)
-        M_u, f_u = self._assemble(ev)
+        M_u, f_u = self._assemble(ev, x.dtype)
         M = self._full_mass(M_u, ev, x)
         f = jnp.concatenate([f_u[:2], ev.pos_dot, f_u[2:], x[SL_RATES],
                              ev.slip_mass * ev.alpha_dot])
@@ -314,16 +309,14 @@ class TractorSemitrailer(eqx.Module):
     def outputs(self, x, u, params: TruckParams) -> Outputs:
         """Normal loads, LTR, lateral accelerations, articulation, hitch position, lift-off."""
         ev = self._evaluate(x, u, params)
-        a, r = self._solve(ev.M_b, ev.f_b)
-        lay = _Layout(params.axles)
-        wdot = jnp.concatenate([jnp.broadcast_to(a, (2, 2)), r], -1)  # (2, 5)
-        ay = jnp.sum(ev.V[:, 1, :] * wdot, -1) + ev.a0[:, 1]
-        fz_sum = lay.sum(ev.fz)
-        ltr = (lay.sum(-lay.side * ev.fz)) / fz_sum
-        yaw = x[SL_ANGLES].reshape(2, 3)[:, 2]
-        x_G = jnp.stack([params.tractor.x_G, params.trailer.x_G])
-        hx, hy = kin.hitch_position(x[SL_POS], yaw, x_G)
-        return Outputs(Fz=ev.fz, Fy=ev.fy, LTR=ltr, ay=ay, articulation=yaw[0] - yaw[1],
+        a, r = self._solve(ev)
+        lay = ev.lay
+        wdot = (a[0], a[1], *r)  # per body, its five speeds
+        ay = kin.add(*(kin.mul(c[1], wd) for c, wd in zip(ev.cols, wdot)), ev.a0[1])
+        ay = jnp.broadcast_to(ay, (2,))
+        ltr = lay.sum(-lay.side * ev.fz) / lay.sum(ev.fz)
+        hx, hy = kin.hitch_position(x[SL_POS], ev.yaw, ev.x_G)
+        return Outputs(Fz=ev.fz, Fy=ev.fy, LTR=ltr, ay=ay, articulation=ev.yaw[0] - ev.yaw[1],
                        hitch_x=hx, hitch_y=hy, lift_off=(ev.fz_raw <= 0).astype(x.dtype),
                        low_speed=jnp.any(ev.vx_n < self.v_min).astype(x.dtype))
 

@@ -12,12 +12,12 @@ import jax
 import jax.numpy as jnp
 
 
-def wheel_velocity(vx_u, vy_u, delta):
-    """Contact-point velocity in wheel axes from its unsprung-frame components [m/s].
+def wheel_velocity(vx_u, vy_u, c, s):
+    """Contact-point velocity in wheel axes from its unsprung-frame components [m/s], with
+    c, s = cos and sin of the wheel steering angle delta:
 
     `v_x,n = cos(delta) v_x + sin(delta) v_y`, `v_y,n = -sin(delta) v_x + cos(delta) v_y`.
     """
-    c, s = jnp.cos(delta), jnp.sin(delta)
     return c * vx_u + s * vy_u, -s * vx_u + c * vy_u
 
 
