@@ -168,7 +168,7 @@ class TractorSemitrailer(eqx.Module):
         fr = kin.UnitFrames(cf, sf, ct, st, droll, dpitch, dyaw)
         c_vx, c_vy = kin.hitch_partials(cos_art, sin_art)
         vH = kin.vadd(kin.scale(vx, c_vx), kin.scale(vy, c_vy))
-        rG = kin.matvec(fr.R, (x_G, 0.0, hz))
+        rG = tuple(_materialise(jnp.stack(kin.matvec(fr.R, (x_G, 0.0, hz)), -1)).T)
         # partial velocities of the CoG and partial angular velocities, speeds k = 0..4
         cols = (c_vx, c_vy) + tuple(kin.cross(e, rG) for e in fr.axes)
         inertia = ((body("Ixx"), 0.0, -body("Ixz")), (0.0, body("Iyy"), 0.0),

@@ -19,7 +19,8 @@ class Trajectory(eqx.Module):
     under `vmap`).
 
     - `t` [s], `x` the flat states (`state_names`), `z` the controller states, `u` the inputs
-      `(delta_f, kappa_left, kappa_right)`, `outputs` an `Outputs` of arrays over time;
+      `(delta_f, kappa_left, kappa_right)`, `outputs` an `Outputs` of arrays over time (`None`
+      when `simulate(..., outputs=False)`);
     - `result` the Diffrax `RESULTS` of the solve, `num_steps`, `num_accepted_steps`,
       `num_rejected_steps` the solver statistics.
     """
@@ -28,7 +29,7 @@ class Trajectory(eqx.Module):
     x: jax.Array
     z: jax.Array
     u: jax.Array
-    outputs: Outputs
+    outputs: Outputs | None
     result: dfx.RESULTS
     num_steps: jax.Array
     num_accepted_steps: jax.Array
@@ -48,7 +49,7 @@ class Trajectory(eqx.Module):
 
 @eqx.filter_jit
 def _solve(model, scenario, controller, params, x0, ts, solver, stepsize_controller, dt0,
-           max_steps, adjoint, throw):
+           max_steps, adjoint, throw, with_outputs):
     x0 = scenario.initial_state(params) if x0 is None else x0
     ts = jnp.asarray(scenario.save_times() if ts is None else ts, dtype=x0.dtype)
     n = x0.shape[0]
@@ -66,7 +67,7 @@ def _solve(model, scenario, controller, params, x0, ts, solver, stepsize_control
         throw=throw)
     xs, zs = sol.ys[:, :n], sol.ys[:, n:]
     us = jax.vmap(lambda t, x, z: controller(t, x, z, params)[0])(sol.ts, xs, zs)
-    outs = jax.vmap(lambda x, u: model.outputs(x, u, params))(xs, us)
+    outs = jax.vmap(lambda x, u: model.outputs(x, u, params))(xs, us) if with_outputs else None
     return sol.ts, xs, zs, us, outs, sol.result, sol.stats
 
 
@@ -76,7 +77,7 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
              stepsize_controller: dfx.AbstractStepSizeController | None = None,
              dt0: float | None = None, ts=None, max_steps: int = 16_384,
              adjoint: dfx.AbstractAdjoint | None = None, throw: bool = True,
-             validate: bool = True) -> Trajectory:
+             validate: bool = True, outputs: bool = True) -> Trajectory:
     """Simulate `scenario` with `model` and `params`.
 
     **Arguments:**
@@ -95,6 +96,9 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
       `diffrax.ForwardMode()` for `jax.jacfwd`.
     - `throw`: raise on solver failure. Under `vmap` pass `throw=False` and read
       `Trajectory.success`, so one failed sample never fails the batch.
+    - `outputs`: compute the `Outputs` at every saved time (one more model evaluation per
+      saved point: about as much work as the solve itself for 501 points; large ensembles that
+      need only states pass `False`, and `Trajectory.outputs` is then `None`).
     - `validate`: check `params` first (skipped for traced values). `False` admits idealised
       sets that validation rejects, such as zero tyre stiffness for an energy test.
 
@@ -109,7 +113,7 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     t, xs, zs, us, outs, result, stats = _solve(
         model, scenario, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
-        adjoint, throw)
+        adjoint, throw, outputs)
     return Trajectory(t=t, x=xs, z=zs, u=us, outputs=outs, result=result,
                       num_steps=stats["num_steps"],
                       num_accepted_steps=stats["num_accepted_steps"],

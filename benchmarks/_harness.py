@@ -1,0 +1,53 @@
+"""Shared benchmark harness: machine facts, compile time apart from run time, interleaved
+repeats, JSON out. Timings are wall-clock medians and minima of repeats after a warm-up."""
+
+import json
+import os
+import platform
+import statistics
+import time
+
+import jax
+
+
+def machine() -> dict:
+    import diffrax
+    import equinox
+
+    import jaxtruck
+
+    dev = jax.devices()[0]
+    return {
+        "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(), "python": platform.python_version(),
+        "jax": jax.__version__, "diffrax": diffrax.__version__, "equinox": equinox.__version__,
+        "jaxtruck": jaxtruck.__version__, "device_kind": dev.device_kind,
+        "devices": jax.device_count(),
+        "dtype": "float64" if jax.config.jax_enable_x64 else "float32",
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+    }
+
+
+def compile_and_first(fn, *args) -> tuple[float, object]:
+    """Seconds of the first call (trace + compile + one run) and its result."""
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t0, out
+
+
+def interleaved(cases: dict, repeats: int = 7, number: int = 1) -> dict:
+    """Run every case `repeats` times, round-robin (so drift of a shared machine hits all cases
+    alike), each timing `number` calls. Returns {name: {"median_s", "min_s"}} per call."""
+    times = {name: [] for name in cases}
+    for _ in range(repeats):
+        for name, (fn, args) in cases.items():
+            t0 = time.perf_counter()
+            for _ in range(number):
+                out = fn(*args)
+            jax.block_until_ready(out)
+            times[name].append((time.perf_counter() - t0) / number)
+    return {name: {"median_s": statistics.median(t), "min_s": min(t)} for name, t in times.items()}
+
+
+def emit(result: dict):
+    print(json.dumps(result, indent=1))
