@@ -5,8 +5,8 @@ Two views of the same kinematics:
 * **Unit-frame form** (production). Every vector of unit i is expressed in its own unsprung frame
   U_i (yawed with psi_i, horizontal). Dot products are frame-invariant, so each body's share of the
   mass matrix and of the generalised forces can be computed in its own frame, for both bodies at
-  once (a leading axis of length 2: tractor, trailer), with no structural zeros: a body sees only its
-  five generalised speeds `(vx, vy, droll_i, dpitch_i, dyaw_i)`.
+  once (arrays over the two bodies, tractor and trailer), with no structural zeros: a body sees
+  only its five generalised speeds `(vx, vy, droll_i, dpitch_i, dyaw_i)`.
 * **World form** (the test oracle). Velocities of points in the inertial frame E as plain functions
   of `(q, u)`, so that partial velocities are `jax.jacfwd` and bias accelerations a JVP
   (`model.md` 2.13).
@@ -38,13 +38,6 @@ def rot_z(a):
     c, s, o, z = jnp.cos(a), jnp.sin(a), jnp.ones_like(a), jnp.zeros_like(a)
     return jnp.stack([jnp.stack([c, -s, z], -1), jnp.stack([s, c, z], -1),
                       jnp.stack([z, z, o], -1)], -2)
-
-
-def cross(a, b):
-    """a x b over the last axis, written out (cheaper for XLA than a generic cross)."""
-    return jnp.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
 
 
 # ---------------------------------------------------------------- unit-frame form

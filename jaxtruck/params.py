@@ -38,7 +38,8 @@ def _float(x):
 def _p(unit: str, source: str, doc: str, check: str = "finite"):
     """A numeric field: its unit, source tag, meaning and validation rule (`finite`, `nonneg`,
     `positive`)."""
-    return eqx.field(converter=_float, metadata=dict(unit=unit, source=source, doc=doc, check=check))
+    meta = dict(unit=unit, source=source, doc=doc, check=check)
+    return eqx.field(converter=_float, metadata=meta)
 
 
 class Unit(eqx.Module):
@@ -60,7 +61,8 @@ class Unit(eqx.Module):
 
 
 class FifthWheel(eqx.Module):
-    """Fifth-wheel roll coupling, `model.md` 2.6(d): T5 = k5 (phi_t - phi_s) + c5 (dphi_t - dphi_s)."""
+    """Fifth-wheel roll coupling, `model.md` 2.6(d):
+    T5 = k5 (phi_t - phi_s) + c5 (dphi_t - dphi_s)."""
 
     k5: jax.Array = _p("N m/rad", "C", "fifth-wheel roll stiffness", "nonneg")
     c5: jax.Array = _p("N m s/rad", "C", "fifth-wheel roll damping", "nonneg")

@@ -205,7 +205,8 @@ def _single_track_yaw_rate(p: TruckParams, U, delta):
     Cf, Cr, Cs = (2 * float(v) for v in p.axles.C_alpha)
     mt, xt = float(p.tractor.m), float(p.tractor.x_G)
     ms, xg = float(p.trailer.m), float(p.trailer.x_G)
-    # axle forces: Ff = Cf (delta - (v + r xf)/U), Fr = -Cr (v + r xr)/U, Fs = -Cs (v + U G + r xs)/U
+    # axle forces: Ff = Cf (delta - (v + r xf)/U), Fr = -Cr (v + r xr)/U,
+    # Fs = -Cs (v + U G + r xs)/U
     # unknowns z = (v, r, G, F); rows: tractor lateral, tractor yaw about its CoG,
     # trailer lateral, trailer yaw about its CoG
     Ff = np.array([-Cf / U, -Cf * xf / U, 0, 0]), Cf * delta
