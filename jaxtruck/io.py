@@ -29,6 +29,7 @@ from .params import (
     ParameterError,
     TruckParams,
     _numeric_fields,
+    source_of,
 )
 
 
@@ -45,18 +46,24 @@ _AXLE_STRUCT = ("name", "unit", "steered", "driven")
 def params_to_toml(params: TruckParams) -> str:
     """The parameter set as TOML text, with unit, source and meaning of every value."""
     p = params
-    line = lambda f, v: f"{f.name} = {_fmt(float(v))}  # [{f.metadata['unit']}] " \
-                        f"{f.metadata['doc']} ({f.metadata['source']})"
-    out = ["# jaxtruck parameter set, SI units. Source tags: S paper, C chosen, I inferred.", ""]
-    out += [line(f, getattr(p, f.name)) for f in _numeric_fields(p)]
+
+    def line(f, v, name):
+        return (f"{f.name} = {_fmt(float(v))}  # [{f.metadata['unit']}] {f.metadata['doc']}"
+                f" ({source_of(name)})")
+
+    out = ["# jaxtruck parameter set, SI units. Source of the nominal values: S the paper's",
+           "# Table II, C chosen (model.md 3.3).", ""]
+    out += [line(f, getattr(p, f.name), f.name) for f in _numeric_fields(p)]
     for section in ("tractor", "trailer", "fifth_wheel"):
         mod = getattr(p, section)
-        out += ["", f"[{section}]"] + [line(f, getattr(mod, f.name)) for f in _numeric_fields(mod)]
+        out += ["", f"[{section}]"] + [line(f, getattr(mod, f.name), f"{section}.{f.name}")
+                                       for f in _numeric_fields(mod)]
     a = p.axles
     for i, name in enumerate(a.names):
         out += ["", "[[axles]]", f'name = "{name}"', f'unit = "{UNIT_NAMES[a.unit[i]]}"',
                 f"steered = {str(a.steered[i]).lower()}", f"driven = {str(a.driven[i]).lower()}"]
-        out += [line(f, np.asarray(getattr(a, f.name))[i]) for f in _numeric_fields(a)]
+        out += [line(f, np.asarray(getattr(a, f.name))[i], f"axles.{name}.{f.name}")
+                for f in _numeric_fields(a)]
     return "\n".join(out) + "\n"
 
 

@@ -98,9 +98,12 @@ def _body_params(params: TruckParams):
 
 
 def _materialise(v):
-    """`v`, computed once: a product with the identity is a `dot`, which XLA does not fuse into
-    its consumers, so they read `v` instead of re-evaluating the (transcendental) expression
-    that made it. (`lax.optimization_barrier` does not survive XLA's CPU pipeline here.)"""
+    """`v`, computed once. XLA fuses a value into every consumer fusion and recomputes it there;
+    for the few values that feed many fusions (the trig of the angles, the CoG offsets, the
+    spring forces, wheel speeds and normal loads) that doubled the flops of a batched call. A
+    product with the identity is a `dot`, which XLA does not fuse, so consumers read `v`
+    instead. (`lax.optimization_barrier` does not survive XLA's CPU pipeline here.) Measured by
+    XLA's flop count: 6.7 k -> 5.3 k per call, and 28 transcendentals instead of 452."""
     return v @ jnp.eye(v.shape[-1], dtype=v.dtype)
 
 
@@ -194,7 +197,8 @@ class TractorSemitrailer(eqx.Module):
             xn, sn, wn, lay.spread(cf), lay.spread(sf), lay.spread(ct), lay.spread(st))
         dz_rate = l_roll * lay.spread(droll) + l_pitch * lay.spread(dpitch)
         F0 = params.static_preloads()
-        Fs = forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2), dz, dz_rate)
+        Fs = _materialise(forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2),
+                                                  dz, dz_rate))
 
         # --- tyres (model.md 2.6(e))
         cd = 1.0 + lay.steered * (cos_d - 1.0)  # cos and sin of each wheel's steering angle
@@ -203,13 +207,14 @@ class TractorSemitrailer(eqx.Module):
         dyaw_n = lay.spread(dyaw)
         vQx = lay.spread(vH[0]) - dyaw_n * sn * trk / 2
         vQy = lay.spread(vH[1]) + dyaw_n * xn
-        vx_n, vy_n = wheel_velocity(vQx, vQy, cd, sd)
+        vx_n, vy_n = _materialise(jnp.stack(wheel_velocity(vQx, vQy, cd, sd)))
         sigma = jnp.repeat(ax.sigma, 2)
         alpha_dot = self.tyre.slip_rate(alpha, vx_n, vy_n, sigma, self.v_min)
         C_alpha, C_kappa = jnp.repeat(ax.C_alpha, 2), jnp.repeat(ax.C_kappa, 2)
         Fy_axle = jnp.repeat((C_alpha * alpha * cd).reshape(-1, 2).sum(-1), 2)
         arb_roll = jnp.repeat(ax.k_arb * lay.spread_axles(roll), 2)
         fz, fz_raw = forces.normal_loads(F0, Fs - F0, sn, wn, trk, arb_roll, params.h_H, Fy_axle)
+        fz = _materialise(fz)
         fx, fy = self.tyre.forces(alpha, kappa, fz, C_alpha, C_kappa, params.mu)
         fx = fx + forces.rolling_resistance(params.c1, params.c2, vx_n, fz, self.v_sign)
         FxU, FyU = cd * fx - sd * fy, sd * fx + cd * fy

@@ -1,9 +1,10 @@
 """Parameters of the tractor-semitrailer, as pytrees of SI array leaves.
 
 Every numeric field is a JAX array leaf, so a parameter set can be `vmap`ped, perturbed,
-differentiated and fitted. Each field carries its unit, its source tag (the provenance legend of
-`model.md` section 0: [S] paper, [C] chosen engineering value, [I] inference) and its validation
-rule in the field metadata; error messages and the TOML writer read them from there.
+differentiated and fitted. Each field carries its unit, meaning and validation rule in the field
+metadata; error messages and the TOML writer read them from there. The source of each nominal
+value (the provenance legend of `model.md` section 0: [S] paper, [C] chosen engineering value)
+is `source_of(name)`.
 
 Structure (how many axle groups a unit has, which are steered or driven) is static: a tractor with
 a tandem drive axle, or a trailer with three separate axles, is a different `AxleGroups`, not a
@@ -27,6 +28,17 @@ TRACTOR, TRAILER = 0, 1
 UNIT_NAMES = ("tractor", "trailer")
 
 
+# Source tags of the nominal values (model.md section 0): the paper's Table II gives these six;
+# every other nominal value is an engineering choice [C] of model.md 3.3, with its reasoning there.
+PAPER_VALUES = frozenset({"trailer.m", "trailer.h", "trailer.Ixx", "trailer.Izz",
+                          "axles.trailer.C_alpha", "axles.trailer.sigma"})
+
+
+def source_of(name: str) -> str:
+    """`S` (the paper) or `C` (chosen, model.md 3.3) for a nominal parameter's dotted name."""
+    return "S" if name in PAPER_VALUES else "C"
+
+
 class ParameterError(ValueError):
     """A parameter value or layout that the model cannot use; the message names the parameter."""
 
@@ -35,10 +47,10 @@ def _float(x):
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
-def _p(unit: str, source: str, doc: str, check: str = "finite"):
-    """A numeric field: its unit, source tag, meaning and validation rule (`finite`, `nonneg`,
+def _p(unit: str, doc: str, check: str = "finite"):
+    """A numeric field: its unit, meaning and validation rule (`finite`, `nonneg`,
     `positive`)."""
-    meta = dict(unit=unit, source=source, doc=doc, check=check)
+    meta = dict(unit=unit, doc=doc, check=check)
     return eqx.field(converter=_float, metadata=meta)
 
 
@@ -48,24 +60,24 @@ class Unit(eqx.Module):
     Positions are measured from the hitch H along the unit's x axis, positive forward.
     """
 
-    m: jax.Array = _p("kg", "C/S", "mass (all sprung)", "positive")
-    x_G: jax.Array = _p("m", "C", "CoG position ahead of the hitch (negative: behind)")
-    h: jax.Array = _p("m", "C/S", "CoG height above ground", "positive")
-    Ixx: jax.Array = _p("kg m^2", "C/S", "roll inertia about the CoG, sprung axes", "positive")
-    Iyy: jax.Array = _p("kg m^2", "C", "pitch inertia about the CoG, sprung axes", "positive")
-    Izz: jax.Array = _p("kg m^2", "C/S", "yaw inertia about the CoG, sprung axes", "positive")
-    Ixz: jax.Array = _p("kg m^2", "C", "product of inertia about the CoG, sprung axes")
-    cdA: jax.Array = _p("m^2", "C", "aerodynamic drag area c_D A_f", "nonneg")
-    x_a: jax.Array = _p("m", "C", "drag point position ahead of the hitch")
-    h_a: jax.Array = _p("m", "C", "drag point height above ground")
+    m: jax.Array = _p("kg", "mass (all sprung)", "positive")
+    x_G: jax.Array = _p("m", "CoG position ahead of the hitch (negative: behind)")
+    h: jax.Array = _p("m", "CoG height above ground", "positive")
+    Ixx: jax.Array = _p("kg m^2", "roll inertia about the CoG, sprung axes", "positive")
+    Iyy: jax.Array = _p("kg m^2", "pitch inertia about the CoG, sprung axes", "positive")
+    Izz: jax.Array = _p("kg m^2", "yaw inertia about the CoG, sprung axes", "positive")
+    Ixz: jax.Array = _p("kg m^2", "product of inertia about the CoG, sprung axes")
+    cdA: jax.Array = _p("m^2", "aerodynamic drag area c_D A_f", "nonneg")
+    x_a: jax.Array = _p("m", "drag point position ahead of the hitch")
+    h_a: jax.Array = _p("m", "drag point height above ground")
 
 
 class FifthWheel(eqx.Module):
     """Fifth-wheel roll coupling, `model.md` 2.6(d):
     T5 = k5 (phi_t - phi_s) + c5 (dphi_t - dphi_s)."""
 
-    k5: jax.Array = _p("N m/rad", "C", "fifth-wheel roll stiffness", "nonneg")
-    c5: jax.Array = _p("N m s/rad", "C", "fifth-wheel roll damping", "nonneg")
+    k5: jax.Array = _p("N m/rad", "fifth-wheel roll stiffness", "nonneg")
+    c5: jax.Array = _p("N m s/rad", "fifth-wheel roll damping", "nonneg")
 
 
 class AxleGroups(eqx.Module):
@@ -76,15 +88,15 @@ class AxleGroups(eqx.Module):
     the structure: names, the unit each group belongs to, and which are steered / driven.
     """
 
-    x: jax.Array = _p("m", "C", "group position ahead of the hitch (negative: behind)")
-    b: jax.Array = _p("m", "C", "track width between tyre contacts", "positive")
-    w: jax.Array = _p("m", "C", "lateral spacing of the suspension springs", "positive")
-    k: jax.Array = _p("N/m", "C", "vertical spring rate per side", "positive")
-    c: jax.Array = _p("N s/m", "C", "damper rate per side", "nonneg")
-    k_arb: jax.Array = _p("N m/rad", "C", "auxiliary (anti-roll) roll stiffness", "nonneg")
-    C_alpha: jax.Array = _p("N/rad", "C/S", "cornering stiffness per side", "positive")
-    C_kappa: jax.Array = _p("N", "C", "longitudinal slip stiffness per side", "positive")
-    sigma: jax.Array = _p("m", "C/S", "tyre relaxation length", "positive")
+    x: jax.Array = _p("m", "group position ahead of the hitch (negative: behind)")
+    b: jax.Array = _p("m", "track width between tyre contacts", "positive")
+    w: jax.Array = _p("m", "lateral spacing of the suspension springs", "positive")
+    k: jax.Array = _p("N/m", "vertical spring rate per side", "positive")
+    c: jax.Array = _p("N s/m", "damper rate per side", "nonneg")
+    k_arb: jax.Array = _p("N m/rad", "auxiliary (anti-roll) roll stiffness", "nonneg")
+    C_alpha: jax.Array = _p("N/rad", "cornering stiffness per side", "positive")
+    C_kappa: jax.Array = _p("N", "longitudinal slip stiffness per side", "positive")
+    sigma: jax.Array = _p("m", "tyre relaxation length", "positive")
     names: tuple[str, ...] = eqx.field(static=True)
     unit: tuple[int, ...] = eqx.field(static=True)
     steered: tuple[bool, ...] = eqx.field(static=True)
@@ -131,12 +143,12 @@ class TruckParams(eqx.Module):
     trailer: Unit
     axles: AxleGroups
     fifth_wheel: FifthWheel
-    g: jax.Array = _p("m/s^2", "C", "gravitational acceleration", "positive")
-    rho: jax.Array = _p("kg/m^3", "C", "air density", "nonneg")
-    h_H: jax.Array = _p("m", "C", "hitch height = height of the roll and pitch axes", "positive")
-    c1: jax.Array = _p("-", "S/C", "rolling-resistance coefficient, constant term", "nonneg")
-    c2: jax.Array = _p("s^2/m^2", "S/C", "rolling-resistance coefficient, speed^2 term", "nonneg")
-    mu: jax.Array = _p("-", "C", "tyre-road friction (used only by a saturating tyre)", "positive")
+    g: jax.Array = _p("m/s^2", "gravitational acceleration", "positive")
+    rho: jax.Array = _p("kg/m^3", "air density", "nonneg")
+    h_H: jax.Array = _p("m", "hitch height = height of the roll and pitch axes", "positive")
+    c1: jax.Array = _p("-", "rolling-resistance coefficient, constant term", "nonneg")
+    c2: jax.Array = _p("s^2/m^2", "rolling-resistance coefficient, speed^2 term", "nonneg")
+    mu: jax.Array = _p("-", "tyre-road friction (used only by a saturating tyre)", "positive")
 
     # ------------------------------------------------------------------ presets
     @classmethod
@@ -326,6 +338,14 @@ class TruckParams(eqx.Module):
                     f"the hitch have negative x)")
 
 
+def _document(cls):
+    """Append a field list (name, unit, meaning) to the class docstring, from the metadata."""
+    rows = [f"- `{f.name}` [{f.metadata['unit']}]: {f.metadata['doc']}"
+            for f in _numeric_fields(cls)]
+    cls.__doc__ = (cls.__doc__ or "") + "\n\n    **Fields:**\n\n    " + "\n    ".join(rows) + "\n"
+
+
+
 def _check_value(name, v, unit, check):
     if not np.isfinite(v):
         raise ParameterError(f"{name} = {v} [{unit}] is not finite")
@@ -381,6 +401,9 @@ def describe(params: TruckParams) -> list[tuple[str, float, str, str, str]]:
     for name in params.leaf_names():
         _, idx, f = _resolve(params, name)
         v = float(np.asarray(params.get(name)))
-        rows.append((name, v, f.metadata["unit"], f.metadata["source"], f.metadata["doc"]))
+        rows.append((name, v, f.metadata["unit"], source_of(name), f.metadata["doc"]))
     return rows
 
+
+for _cls in (Unit, FifthWheel, AxleGroups, TruckParams):
+    _document(_cls)
