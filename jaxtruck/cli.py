@@ -26,9 +26,10 @@ def _cmd_simulate(args):
 
     from . import __version__
     from .io import params_to_toml, save_figure, save_npz
-    from .model import TractorSemitrailer
+    from .model import OUTPUT_UNITS, TractorSemitrailer, output_names
     from .scenarios import get_scenario
     from .simulate import simulate, trajectory_columns
+    from .state import INPUT_NAMES, INPUT_UNITS, state_units
 
     params = _params(args)
     scenario = get_scenario(args.scenario)
@@ -49,8 +50,11 @@ def _cmd_simulate(args):
         "versions": {"jaxtruck": __version__, "jax": jax.__version__,
                      "diffrax": diffrax.__version__},
         "params_toml": params_to_toml(params),
-        "state_names": list(traj.state_names), "input_names": ["delta_f", "kappa_left",
-                                                                "kappa_right"],
+        "state_names": list(traj.state_names), "input_names": list(INPUT_NAMES),
+        "units": {**dict(zip(traj.state_names, state_units(params.axles))),
+                  **dict(zip(INPUT_NAMES, INPUT_UNITS)),
+                  **{n: OUTPUT_UNITS[f] for f, names in output_names(params).items()
+                     for n in names}, "t": "s"},
     }
     if args.out:
         save_npz(args.out, cols, meta)

@@ -4,8 +4,9 @@ Equations of motion by Kane's method (`model.md` 2.5), in two formulations that 
 round-off (tests check it):
 
 * `mass_and_forcing` (production): each sprung body's share of M_u and f_u is computed in its own
-  unsprung frame for both bodies at once (arrays over bodies and tyre stations), seeing only its
-  five generalised speeds, so no structural zero is ever multiplied. The vector field then solves
+  unsprung frame for both bodies at once (arrays over bodies and tyre stations, 3-vectors as
+  tuples of components, `kinematics.py`), seeing only its five generalised speeds, so no
+  structural zero is ever multiplied. The vector field then solves
   M_u u' = f_u by block elimination: the two bodies' 3x3 rotational blocks are decoupled given the
   hitch acceleration, which leaves a 2x2 Schur complement.
 * `mass_and_forcing_ad` (the statement of the physics and the test oracle): velocities of every
@@ -103,7 +104,7 @@ def _materialise(v):
     spring forces, wheel speeds and normal loads) that doubled the flops of a batched call. A
     product with the identity is a `dot`, which XLA does not fuse, so consumers read `v`
     instead. (`lax.optimization_barrier` does not survive XLA's CPU pipeline here.) Measured by
-    XLA's flop count: 6.7 k -> 5.3 k per call, and 28 transcendentals instead of 452."""
+    XLA's flop count: 6.7 k -> 5.6 k per call, and 28 transcendentals instead of 452."""
     return v @ jnp.eye(v.shape[-1], dtype=v.dtype)
 
 

@@ -11,7 +11,7 @@ from .controllers import AbstractController
 from .model import Outputs, TractorSemitrailer, output_names
 from .params import TruckParams
 from .scenarios import Scenario
-from .state import INPUT_NAMES
+from .state import INPUT_NAMES, TruckState
 
 
 class Trajectory(eqx.Module):
@@ -41,6 +41,10 @@ class Trajectory(eqx.Module):
         """True where the solve succeeded and every saved state is finite."""
         ok = self.result == dfx.RESULTS.successful
         return ok & jnp.all(jnp.isfinite(self.x), axis=(-2, -1))
+
+    def named(self) -> TruckState:
+        """The states as a `TruckState` (arrays over time)."""
+        return TruckState.unravel(self.x)
 
     def state(self, name: str) -> jax.Array:
         """The time series of the state called `name`."""

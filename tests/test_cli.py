@@ -31,6 +31,8 @@ def test_simulate_writes_npz_with_every_name_and_metadata(tmp_path):
         meta = json.loads(str(f["metadata"]))
         vx = f["vx"]
     assert meta["versions"]["jax"] and meta["solver"]["name"] == "Tsit5"
+    assert meta["units"]["roll_s"] == "rad" and meta["units"]["Fz_trailer_R"] == "N"
+    assert set(meta["units"]) == keys - {"metadata"}
     q = jt.params_from_toml(meta["params_toml"])
     assert float(q.trailer.m) == 35000 and float(q.get("axles.trailer.C_alpha")) == 3.5e5
     assert np.abs(vx * 3.6 - 50).max() < 1.5

@@ -13,6 +13,7 @@ import pytest
 import jaxtruck as jt
 from helpers import central_diff
 from jaxtruck import TractorSemitrailer, TruckParams
+from jaxtruck.params import _resolve
 
 
 MODEL = TractorSemitrailer()
@@ -150,3 +151,39 @@ def test_float32_ramp_steer_matches_float64(ramp, tmp_path):
     span = x64.max(0) - x64.min(0)
     err = np.abs(x32 - x64).max(0) / span
     assert err.max() <= 1e-3, dict(zip(jt.STATE_NAMES, err.round(6)))
+
+
+def test_default_tolerances_against_a_tight_reference(ramp):
+    p, tr = ramp
+    ref = jt.simulate(MODEL, jt.ramp_steer(), p, solver=dfx.Dopri8(), rtol=1e-12, atol=1e-12)
+    err = np.abs(np.asarray(tr.x) - np.asarray(ref.x)).max(0)
+    span = np.asarray(ref.x).max(0) - np.asarray(ref.x).min(0)
+    assert err[2:6].max() < 1e-4  # positions [m]
+    assert (err / span).max() < 1e-4
+    assert int(ref.num_steps) > int(tr.num_steps)
+
+
+@pytest.mark.slow
+def test_jacfwd_five_axles_all_parameters_against_central_differences():
+    p = TruckParams.nominal_five_axles()
+    sc = jt.ramp_steer(duration=1.5, dt_save=0.5)
+    kw = dict(stepsize_controller=dfx.ConstantStepSize(), dt0=0.005)
+
+    def final(q, adjoint=None):
+        return jt.simulate(MODEL, sc, q, adjoint=adjoint, **kw).x[-1]
+
+    J = jax.jacfwd(lambda q: final(q, dfx.ForwardMode()))(p)
+    x_nom = np.asarray(final(p))
+    for name in p.leaf_names():
+        if float(p.get(name)) == 0:  # a relative step needs a non-zero value
+            continue
+        getter, idx, _ = _resolve(p, name)
+        leaf = np.asarray(getter(J))
+        leaf = leaf if idx is None else leaf[..., idx]
+        # rounding in the difference of two solves is about 1e-16 |x|: the finite difference is
+        # only that good, to |x| 1e-14 / h with a margin (several parameters move states little)
+        h = 1e-3 * abs(float(p.get(name)))
+        fd = central_diff(final, p, name, rel_step=1e-3)
+        noise = 1e-14 * float(np.abs(x_nom).max()) / h
+        np.testing.assert_allclose(leaf, fd, rtol=0, atol=1e-5 * np.abs(fd).max() + noise,
+                                   err_msg=name)
