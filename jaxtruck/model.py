@@ -98,14 +98,20 @@ def _body_params(params: TruckParams):
     return m, x_G, h - params.h_H, inertia, st("cdA"), st("x_a"), st("h_a") - params.h_H
 
 
-def _materialise(v):
-    """`v`, computed once. XLA fuses a value into every consumer fusion and recomputes it there;
-    for the few values that feed many fusions (the trig of the angles, the CoG offsets, the
-    spring forces, wheel speeds and normal loads) that doubled the flops of a batched call. A
-    product with the identity is a `dot`, which XLA does not fuse, so consumers read `v`
-    instead. (`lax.optimization_barrier` does not survive XLA's CPU pipeline here.) Measured by
-    XLA's flop count: 6.7 k -> 5.6 k per call, and 28 transcendentals instead of 452."""
-    return v @ jnp.eye(v.shape[-1], dtype=v.dtype)
+def _materialise(*arrays):
+    """The arrays, each computed once. XLA fuses a value into every consumer fusion and
+    recomputes it there; for the values that feed many fusions (the trig of the angles, the CoG
+    offsets, rotated inertias, bias accelerations, spring forces, wheel speeds, normal loads)
+    that doubled the flops of a batched call. A product with the identity is a `dot`, which XLA
+    does not fuse, so consumers read the stored values instead. (`lax.optimization_barrier`
+    does not survive XLA's CPU pipeline here.) XLA's count per call: 6.7 k flops and 452
+    transcendentals before, 4.0 k and 28 after. Same shapes in, tuple out."""
+    if len(arrays) == 1:  # (a dot with a 1x1 identity would be simplified to a multiply)
+        v = arrays[0]
+        return (v @ jnp.eye(v.shape[-1], dtype=v.dtype),)
+    v = jnp.stack(arrays, -1)
+    v = v @ jnp.eye(len(arrays), dtype=v.dtype)
+    return tuple(v[..., i] for i in range(len(arrays)))
 
 
 def _inv3_sym(a, b, c, d, e, f):
@@ -159,11 +165,10 @@ class TractorSemitrailer(eqx.Module):
         body = lambda name: jnp.stack([getattr(t, name), getattr(s, name)])
         m, x_G, hz = body("m"), body("x_G"), body("h") - params.h_H
 
-        # every angle's cosine and sine, computed once. `_materialise` stops XLA from
-        # recomputing them inside each of the ~30 fusions that use them (it does, and the
-        # transcendentals then dominate the cost of a batched call)
+        # every angle's cosine and sine, computed once (`_materialise`: otherwise XLA
+        # recomputes them inside each of the ~30 fusions that use them)
         ang = jnp.concatenate([roll, pitch, yaw, jnp.stack([yaw[0] - yaw[1], u[0]])])
-        cos, sin = _materialise(jnp.cos(ang)), _materialise(jnp.sin(ang))
+        cos, sin = _materialise(jnp.cos(ang), jnp.sin(ang))
         cf, ct, cy = cos[0:2], cos[2:4], cos[4:6]
         sf, st, sy = sin[0:2], sin[2:4], sin[4:6]
         cos_art, sin_art, cos_d, sin_d = cos[6], sin[6], cos[7], sin[7]
@@ -172,12 +177,15 @@ class TractorSemitrailer(eqx.Module):
         fr = kin.UnitFrames(cf, sf, ct, st, droll, dpitch, dyaw)
         c_vx, c_vy = kin.hitch_partials(cos_art, sin_art)
         vH = kin.vadd(kin.scale(vx, c_vx), kin.scale(vy, c_vy))
-        rG = tuple(_materialise(jnp.stack(kin.matvec(fr.R, (x_G, 0.0, hz)), -1)).T)
+        rG = _materialise(*kin.matvec(fr.R, (x_G, 0.0, hz)))
         # partial velocities of the CoG and partial angular velocities, speeds k = 0..4
         cols = (c_vx, c_vy) + tuple(kin.cross(e, rG) for e in fr.axes)
         inertia = ((body("Ixx"), 0.0, -body("Ixz")), (0.0, body("Iyy"), 0.0),
                    (-body("Ixz"), 0.0, body("Izz")))
         IE = kin.matmul(kin.matmul(fr.R, inertia), kin.transpose(fr.R))
+        i00, i01, i02, i11, i12, i22 = _materialise(IE[0][0], IE[0][1], IE[0][2], IE[1][1],
+                                                    IE[1][2], IE[2][2])
+        IE = ((i00, i01, i02), (i01, i11, i12), (i02, i12, i22))  # symmetric
         IE_axes = [kin.matvec(IE, e) for e in fr.axes]
         M = {}
         for k in range(5):
@@ -189,8 +197,9 @@ class TractorSemitrailer(eqx.Module):
         w = fr.omega
         a0 = kin.vadd(kin.scale(dyaw[0], (kin.neg(vH[1]), vH[0], 0.0)),
                       kin.cross(fr.omega_dot0, rG), kin.cross(w, kin.cross(w, rG)))
-        tau0 = kin.vadd(kin.matvec(IE, fr.omega_dot0), kin.cross(w, kin.matvec(IE, w)))
-
+        a0 = _materialise(*a0)
+        tau0 = _materialise(*kin.vadd(kin.matvec(IE, fr.omega_dot0),
+                                      kin.cross(w, kin.matvec(IE, w))))
         # --- stations: suspension (model.md 2.6(b))
         xn, sn = jnp.repeat(ax.x, 2), lay.side
         wn, trk = jnp.repeat(ax.w, 2), jnp.repeat(ax.b, 2)
@@ -198,8 +207,8 @@ class TractorSemitrailer(eqx.Module):
             xn, sn, wn, lay.spread(cf), lay.spread(sf), lay.spread(ct), lay.spread(st))
         dz_rate = l_roll * lay.spread(droll) + l_pitch * lay.spread(dpitch)
         F0 = params.static_preloads()
-        Fs = _materialise(forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2),
-                                                  dz, dz_rate))
+        Fs, = _materialise(forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2),
+                                                   dz, dz_rate))
 
         # --- tyres (model.md 2.6(e))
         cd = 1.0 + lay.steered * (cos_d - 1.0)  # cos and sin of each wheel's steering angle
@@ -208,14 +217,14 @@ class TractorSemitrailer(eqx.Module):
         dyaw_n = lay.spread(dyaw)
         vQx = lay.spread(vH[0]) - dyaw_n * sn * trk / 2
         vQy = lay.spread(vH[1]) + dyaw_n * xn
-        vx_n, vy_n = _materialise(jnp.stack(wheel_velocity(vQx, vQy, cd, sd)))
+        vx_n, vy_n = _materialise(*wheel_velocity(vQx, vQy, cd, sd))
         sigma = jnp.repeat(ax.sigma, 2)
         alpha_dot = self.tyre.slip_rate(alpha, vx_n, vy_n, sigma, self.v_min)
         C_alpha, C_kappa = jnp.repeat(ax.C_alpha, 2), jnp.repeat(ax.C_kappa, 2)
         Fy_axle = jnp.repeat((C_alpha * alpha * cd).reshape(-1, 2).sum(-1), 2)
         arb_roll = jnp.repeat(ax.k_arb * lay.spread_axles(roll), 2)
         fz, fz_raw = forces.normal_loads(F0, Fs - F0, sn, wn, trk, arb_roll, params.h_H, Fy_axle)
-        fz = _materialise(fz)
+        fz, = _materialise(fz)
         fx, fy = self.tyre.forces(alpha, kappa, fz, C_alpha, C_kappa, params.mu)
         fx = fx + forces.rolling_resistance(params.c1, params.c2, vx_n, fz, self.v_sign)
         FxU, FyU = cd * fx - sd * fy, sd * fx + cd * fy
