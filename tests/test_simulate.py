@@ -56,14 +56,18 @@ def test_outputs_are_consistent_with_states(ramp):
         np.testing.assert_allclose(np.asarray(out.ay)[50:-50, b], ay_fd[50:-50], atol=0.05)
 
 
+def _final_state(scenario):
+    """The final state as a function of the parameters, with fixed steps (dt = 5 ms), so that
+    jacfwd and finite differences differentiate the same discrete map."""
+    def final(q, adjoint=None):
+        return jt.simulate(MODEL, scenario, q, adjoint=adjoint, dt0=0.005,
+                           stepsize_controller=dfx.ConstantStepSize()).x[-1]
+    return final
+
+
 def test_jacfwd_matches_central_differences():
     p = TruckParams.nominal()
-    sc = jt.ramp_steer(duration=2.0, dt_save=0.5)
-    kw = dict(stepsize_controller=dfx.ConstantStepSize(), dt0=0.005)
-
-    def final(q, adjoint=None):
-        return jt.simulate(MODEL, sc, q, adjoint=adjoint, **kw).x[-1]
-
+    final = _final_state(jt.ramp_steer(duration=2.0, dt_save=0.5))
     J = jax.jacfwd(lambda q: final(q, dfx.ForwardMode()))(p)
     for name, leaf in (("trailer.m", J.trailer.m), ("axles.trailer.C_alpha",
                                                    J.axles.C_alpha[:, 2])):
@@ -166,12 +170,7 @@ def test_default_tolerances_against_a_tight_reference(ramp):
 @pytest.mark.slow
 def test_jacfwd_five_axles_all_parameters_against_central_differences():
     p = TruckParams.nominal_five_axles()
-    sc = jt.ramp_steer(duration=1.5, dt_save=0.5)
-    kw = dict(stepsize_controller=dfx.ConstantStepSize(), dt0=0.005)
-
-    def final(q, adjoint=None):
-        return jt.simulate(MODEL, sc, q, adjoint=adjoint, **kw).x[-1]
-
+    final = _final_state(jt.ramp_steer(duration=1.5, dt_save=0.5))
     J = jax.jacfwd(lambda q: final(q, dfx.ForwardMode()))(p)
     x_nom = np.asarray(final(p))
     for name in p.leaf_names():
