@@ -16,6 +16,7 @@ every time, never cached, so a perturbed or vmapped parameter set never goes sta
 
 import dataclasses
 import re
+import weakref
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -37,6 +38,10 @@ PAPER_VALUES = frozenset({"trailer.m", "trailer.h", "trailer.Ixx", "trailer.Izz"
 def source_of(name: str) -> str:
     """`S` (the paper) or `C` (chosen, model.md 3.3) for a nominal parameter's dotted name."""
     return "S" if name in PAPER_VALUES else "C"
+
+
+# parameter sets already validated (by id; weak, so they are not kept alive by this cache)
+_VALIDATED: "weakref.WeakValueDictionary[int, TruckParams]" = weakref.WeakValueDictionary()
 
 
 class ParameterError(ValueError):
@@ -285,6 +290,8 @@ class TruckParams(eqx.Module):
         """Check every value and the axle layout; raise `ParameterError` naming the parameter and
         its unit. Returns `self`, so it can be chained. Works on concrete values (call it outside
         `jit`); traced values are skipped."""
+        if _VALIDATED.get(id(self)) is self:  # immutable: once valid, always valid
+            return self
         if any(isinstance(l, jax.core.Tracer) for l in jax.tree_util.tree_leaves(self)):
             return self
         host = jax.device_get(self)  # one transfer for the whole tree
@@ -307,6 +314,7 @@ class TruckParams(eqx.Module):
                 raise ParameterError(f"{uname}.Ixz = {float(u.Ixz)} [kg m^2]: the inertia tensor "
                                      f"is not positive definite (need Ixx Izz > Ixz^2)")
         host._validate_layout()
+        _VALIDATED[id(self)] = self
         return self
 
     def _validate_layout(self):
