@@ -2,13 +2,21 @@
 
 import importlib.metadata
 
-from . import controllers as controllers, forces as forces, kinematics as kinematics
+from . import (
+    controllers as controllers,
+    forces as forces,
+    kinematics as kinematics,
+    paths as paths,
+)
 from .controllers import (
     AbstractController as AbstractController,
     AbstractSignal as AbstractSignal,
     Constant as Constant,
+    InputReplay as InputReplay,
     OpenLoop as OpenLoop,
+    PathFollower as PathFollower,
     PISlip as PISlip,
+    PurePursuit as PurePursuit,
     Ramp as Ramp,
     Sine as Sine,
     SteerWithSpeedControl as SteerWithSpeedControl,
@@ -33,10 +41,13 @@ from .params import (
     TruckParams as TruckParams,
     Unit as Unit,
 )
+from .paths import Path as Path, SpeedProfile as SpeedProfile
 from .scenarios import (
     SCENARIOS as SCENARIOS,
     Scenario as Scenario,
     get_scenario as get_scenario,
+    increasing_curve as increasing_curve,
+    overtake as overtake,
     ramp_steer as ramp_steer,
 )
 from .simulate import (

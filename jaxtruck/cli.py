@@ -23,12 +23,13 @@ def _cmd_params(args):
 def _cmd_simulate(args):
     import diffrax
     import jax
+    import numpy as np
 
     from . import __version__
     from .io import params_to_toml, save_figure, save_npz
     from .model import OUTPUT_UNITS, TractorSemitrailer, output_names
     from .scenarios import get_scenario
-    from .simulate import simulate, trajectory_columns
+    from .simulate import PATH_OUTPUT_UNITS, simulate, trajectory_columns
     from .state import INPUT_NAMES, INPUT_UNITS, state_units
 
     params = _params(args)
@@ -56,18 +57,40 @@ def _cmd_simulate(args):
                   **{n: OUTPUT_UNITS[f] for f, names in output_names(params).items()
                      for n in names}, "t": "s"},
     }
+    if scenario.path is not None:
+        meta["units"].update(PATH_OUTPUT_UNITS)
+        meta["path"] = {"lane_width_m": scenario.path.lane_width,
+                        "arrays": ["path_s", "path_x", "path_y", "path_heading"]}
     if args.out:
-        save_npz(args.out, cols, meta)
+        extra = {} if scenario.path is None else {
+            f"path_{k}": np.asarray(getattr(scenario.path, k)) for k in ("s", "x", "y", "heading")}
+        save_npz(args.out, {**cols, **extra}, meta)
         print(f"wrote {args.out}")
     if args.plot:
-        from .plotting import plot_trajectory
+        from .plotting import plot_closed_loop, plot_trajectory
 
-        save_figure(plot_trajectory(cols, title=f"jaxtruck: {scenario.name}"), args.plot)
+        title = f"jaxtruck: {scenario.name}"
+        if scenario.path is None:
+            fig = plot_trajectory(cols, title=title)
+        else:
+            path = scenario.path
+            outline = {u: tuple(float(getattr(getattr(params, u), f)) for f in
+                                ("x_G", "x_front", "x_rear", "width"))
+                       for u in ("tractor", "trailer")}
+            fig = plot_closed_loop(cols, (np.asarray(path.x), np.asarray(path.y)),
+                                   np.asarray(path.heading), path.lane_width, outline,
+                                   title=title)
+        save_figure(fig, args.plot)
         print(f"wrote {args.plot}")
     ltr = max(abs(cols["LTR_t"]).max(), abs(cols["LTR_s"]).max())
-    print(f"{scenario.name}: {'ok' if ok else 'FAILED'}, {int(traj.num_steps)} steps, "
-          f"{wall:.2f} s wall (incl. compile); speed {cols['vx'].min() * 3.6:.2f}-"
-          f"{cols['vx'].max() * 3.6:.2f} km/h, peak |LTR| {ltr:.3f}")
+    line = (f"{scenario.name}: {'ok' if ok else 'FAILED'}, {int(traj.num_steps)} steps, "
+            f"{wall:.2f} s wall (incl. compile); speed {cols['vx'].min() * 3.6:.2f}-"
+            f"{cols['vx'].max() * 3.6:.2f} km/h, peak |LTR| {ltr:.3f}")
+    if scenario.path is not None:
+        lat = cols["lateral_t"]
+        line += (f", tractor lateral deviation RMS {np.sqrt(np.mean(lat**2)):.3f} m, max "
+                 f"{np.abs(lat).max():.3f} m")
+    print(line)
     return 0 if ok else 1
 
 

@@ -159,6 +159,15 @@ def hitch_position(pos, yaw, x_G):
     return jnp.stack([pos[0] - x_G[0] * jnp.cos(yaw[0]), pos[1] - x_G[0] * jnp.sin(yaw[0])])
 
 
+def outline_corners(hx, hy, yaw, x_front, x_rear, width):
+    """World (x, y) [m] of a unit's four outline corners (front left, front right, rear right,
+    rear left), from the hitch position, the unit's yaw and its outline (positions from H)."""
+    bx = jnp.stack([x_front, x_front, x_rear, x_rear])
+    by = jnp.stack([width, -width, -width, width]) / 2
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    return hx + c * bx - s * by, hy + s * bx + c * by
+
+
 # ---------------------------------------------------------------- world form (oracle)
 E_Z = jnp.array([0.0, 0.0, 1.0])
 

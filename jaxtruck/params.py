@@ -75,6 +75,9 @@ class Unit(eqx.Module):
     cdA: jax.Array = _p("m^2", "aerodynamic drag area c_D A_f", "nonneg")
     x_a: jax.Array = _p("m", "drag point position ahead of the hitch")
     h_a: jax.Array = _p("m", "drag point height above ground")
+    x_front: jax.Array = _p("m", "front of the body outline ahead of the hitch (plots, lanes)")
+    x_rear: jax.Array = _p("m", "rear of the body outline ahead of the hitch (negative)")
+    width: jax.Array = _p("m", "width of the body outline", "positive")
 
 
 class FifthWheel(eqx.Module):
@@ -161,9 +164,10 @@ class TruckParams(eqx.Module):
         """The 40 t five-axle European combination with lumped axle groups (`model.md` 3.3)."""
         return cls(
             tractor=Unit(m=8000.0, x_G=1.90, h=1.00, Ixx=5.0e3, Iyy=3.2e4, Izz=3.5e4, Ixz=0.0,
-                         cdA=0.6 * 9.5, x_a=3.0, h_a=2.0),
+                         cdA=0.6 * 9.5, x_a=3.0, h_a=2.0, x_front=4.6, x_rear=-1.1, width=2.5),
             trailer=Unit(m=32000.0, x_G=-5.60, h=1.95, Ixx=4.4e4, Iyy=1.6e5, Izz=1.5e5, Ixz=0.0,
-                         cdA=0.2 * 10.0, x_a=-5.6, h_a=2.4),
+                         cdA=0.2 * 10.0, x_a=-5.6, h_a=2.4, x_front=1.2, x_rear=-12.4,
+                         width=2.55),
             axles=AxleGroups(
                 x=[3.20, -0.50, -7.70], b=[2.05, 1.85, 2.04], w=[0.90, 1.00, 1.30],
                 k=[3.0e5, 5.0e5, 9.0e5], c=[1.5e4, 2.0e4, 6.0e4], k_arb=[3.0e5, 6.0e5, 4.0e5],
@@ -329,6 +333,10 @@ class TruckParams(eqx.Module):
             raise ParameterError("axles: the tractor needs an unsteered (rear) axle group")
         if not (unit == TRAILER).any():
             raise ParameterError("axles: the trailer needs at least one axle group")
+        for uname in UNIT_NAMES:
+            u = getattr(self, uname)
+            if not float(u.x_front) > float(u.x_rear):
+                raise ParameterError(f"{uname}.x_front [m] must lie ahead of {uname}.x_rear [m]")
         x = np.asarray(a.x)
         if not x[(unit == TRACTOR) & steered].mean() > x[(unit == TRACTOR) & ~steered].mean():
             raise ParameterError("axles.x [m]: the tractor's steered groups must lie ahead of its "

@@ -14,19 +14,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .controllers import AbstractController, Constant, PISlip, Ramp, SteerWithSpeedControl
+from .controllers import AbstractController, Constant, PathFollower, Ramp, SteerWithSpeedControl
+from .paths import Path, SpeedProfile, arc, clothoid, constant_speed, lane_change, straight
 from .state import straight_running
 
 
 class Scenario(eqx.Module):
     """A manoeuvre: `duration` [s], initial `speed` [m/s] in straight running, the `controller`
-    that produces the inputs, and the output sample interval `dt_save` [s]."""
+    that produces the inputs, the output sample interval `dt_save` [s] (100 Hz by default: the
+    stored inputs are replayable), and the reference `path` of a closed-loop scenario."""
 
     name: str = eqx.field(static=True)
     duration: float = eqx.field(static=True)
     speed: jax.Array = eqx.field(converter=lambda v: jnp.asarray(v, jnp.result_type(float)))
     controller: AbstractController
     dt_save: float = eqx.field(static=True, default=0.01)
+    path: Path | None = None
 
     def __check_init__(self):
         if not self.duration > 0:
@@ -50,12 +53,56 @@ def ramp_steer(*, speed_kmh: float = 50.0, delta_final_deg: float = 8.0, ramp_ti
     delta_f rising linearly from 0 to `delta_final_deg` over `ramp_time` [s]."""
     v = speed_kmh / 3.6
     ctrl = SteerWithSpeedControl(steer=Ramp(math.radians(delta_final_deg), ramp_time),
-                                 speed=PISlip(target=Constant(v)))
+                                 target=Constant(v))
     return Scenario(name="ramp-steer", duration=duration, speed=v, controller=ctrl,
                     dt_save=dt_save)
 
 
-SCENARIOS = {"ramp-steer": ramp_steer}
+# Closed-loop scenarios. Geometry: the hitch starts at the origin heading along +X; the path
+# starts LEAD metres behind it (so the whole combination starts on the path) and runs TAIL metres
+# of straight beyond the manoeuvre (so the look-ahead always finds a goal). Arc lengths below
+# are measured from the hitch's start position.
+LEAD, TAIL = 20.0, 80.0
+
+
+def _path(segments, lane_width):
+    return Path.from_segments([straight(LEAD), *segments, straight(TAIL)], start=(-LEAD, 0.0),
+                              lane_width=lane_width)
+
+
+def increasing_curve(*, speed_kmh: float = 45.0, radius: float = 35.0, duration: float = 22.0,
+                     lane_width: float = 3.5, dt_save: float = 0.01) -> Scenario:
+    """IC (the paper's increasing curve): 45 km/h; 30 m straight, a clothoid whose curvature
+    rises linearly from 0 to 1/35 1/m over 200 m, then 50 m of the 35 m-radius arc (left turn).
+    Nominal peak lateral acceleration v^2 / R = 4.46 m/s^2, close to the rollover region of
+    this vehicle: that is the point of the scenario. 22 s take the tractor to the end of the
+    arc."""
+    v = speed_kmh / 3.6
+    path = _path([straight(30.0), clothoid(200.0, 0.0, 1.0 / radius), arc(50.0, radius)],
+                 lane_width)
+    ctrl = PathFollower(path=path, speed=constant_speed(v))
+    return Scenario(name="increasing-curve", duration=duration, speed=v, controller=ctrl,
+                    dt_save=dt_save, path=path)
+
+
+def overtake(*, speed_kmh: float = 65.0, final_speed_kmh: float = 85.0, lane_width: float = 3.5,
+             duration: float = 22.0, dt_save: float = 0.01) -> Scenario:
+    """OT (the paper's overtake): starts at 65 km/h in the right lane; 30 m straight, a lane
+    change to the left lane (3.5 m) over 90 m, 150 m in the left lane while the target speed
+    rises linearly in arc length to 85 km/h, a lane change back over 110 m, then straight at
+    85 km/h. 22 s end about 60 m after the return to the right lane."""
+    v0, v1 = speed_kmh / 3.6, final_speed_kmh / 3.6
+    path = _path([straight(30.0), lane_change(90.0, lane_width), straight(150.0),
+                  lane_change(110.0, -lane_width), straight(100.0)], lane_width)
+    s_left = LEAD + 30.0 + 90.0  # path arc length where the left-lane section starts
+    speed = SpeedProfile(s=jnp.array([0.0, s_left, s_left + 150.0]), v=jnp.array([v0, v0, v1]))
+    ctrl = PathFollower(path=path, speed=speed)
+    return Scenario(name="overtake", duration=duration, speed=v0, controller=ctrl,
+                    dt_save=dt_save, path=path)
+
+
+SCENARIOS = {"ramp-steer": ramp_steer, "increasing-curve": increasing_curve,
+             "overtake": overtake}
 
 
 def get_scenario(name: str, **kwargs) -> Scenario:

@@ -7,11 +7,43 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import kinematics as kin
 from .controllers import AbstractController
 from .model import Outputs, TractorSemitrailer, output_names
 from .params import TruckParams
+from .paths import Path
 from .scenarios import Scenario
-from .state import INPUT_NAMES, TruckState
+from .state import INPUT_NAMES, SL_ANGLES, SL_POS, TruckState
+
+
+class PathOutputs(eqx.Module):
+    """Outputs relative to the reference path, at the saved times (closed-loop scenarios).
+
+    - `s`: arc length of the tractor CoG along the path [m];
+    - `lateral`: signed lateral deviation of the (tractor, trailer) CoG from the path [m],
+      > 0 to the left;
+    - `lane_margin`: distance of the outermost outline corner of (tractor, trailer) to the lane
+      edge [m] (the lane is the path +- lane_width / 2); < 0 is a lane departure.
+    """
+
+    s: jax.Array
+    lateral: jax.Array
+    lane_margin: jax.Array
+
+
+def path_outputs(path: Path, x: jax.Array, params: TruckParams) -> PathOutputs:
+    """`PathOutputs` of one flat state."""
+    yaw = x[SL_ANGLES][2::3]
+    x_G = jnp.stack([params.tractor.x_G, params.trailer.x_G])
+    hx, hy = kin.hitch_position(x[SL_POS], yaw, x_G)
+    s_t, lat_t = path.project(x[SL_POS][0], x[SL_POS][1])
+    _, lat_s = path.project(x[SL_POS][2], x[SL_POS][3])
+    margins = []
+    for b, unit in enumerate((params.tractor, params.trailer)):
+        cx, cy = kin.outline_corners(hx, hy, yaw[b], unit.x_front, unit.x_rear, unit.width)
+        _, off = jax.vmap(path.project)(cx, cy)
+        margins.append(path.lane_width / 2 - jnp.max(jnp.abs(off)))
+    return PathOutputs(s=s_t, lateral=jnp.stack([lat_t, lat_s]), lane_margin=jnp.stack(margins))
 
 
 class Trajectory(eqx.Module):
@@ -19,8 +51,10 @@ class Trajectory(eqx.Module):
     under `vmap`).
 
     - `t` [s], `x` the flat states (`state_names`), `z` the controller states, `u` the inputs
-      `(delta_f, kappa_left, kappa_right)`, `outputs` an `Outputs` of arrays over time (`None`
-      when `simulate(..., outputs=False)`);
+      `(delta_f, kappa_left, kappa_right)` (sampled at the save times, 100 Hz by default, and
+      replayable with `InputReplay(t, u)`), `outputs` an `Outputs` of arrays over time and
+      `path` the `PathOutputs` of a closed-loop scenario (both `None` when
+      `simulate(..., outputs=False)`, `path` also for scenarios without a path);
     - `result` the Diffrax `RESULTS` of the solve, `num_steps`, `num_accepted_steps`,
       `num_rejected_steps` the solver statistics.
     """
@@ -30,6 +64,7 @@ class Trajectory(eqx.Module):
     z: jax.Array
     u: jax.Array
     outputs: Outputs | None
+    path: PathOutputs | None
     result: dfx.RESULTS
     num_steps: jax.Array
     num_accepted_steps: jax.Array
@@ -71,8 +106,12 @@ def _solve(model, scenario, controller, params, x0, ts, solver, stepsize_control
         throw=throw)
     xs, zs = sol.ys[:, :n], sol.ys[:, n:]
     us = jax.vmap(lambda t, x, z: controller(t, x, z, params)[0])(sol.ts, xs, zs)
-    outs = jax.vmap(lambda x, u: model.outputs(x, u, params))(xs, us) if with_outputs else None
-    return sol.ts, xs, zs, us, outs, sol.result, sol.stats
+    outs = path_outs = None
+    if with_outputs:
+        outs = jax.vmap(lambda x, u: model.outputs(x, u, params))(xs, us)
+        if scenario.path is not None:
+            path_outs = jax.vmap(lambda x: path_outputs(scenario.path, x, params))(xs)
+    return sol.ts, xs, zs, us, outs, path_outs, sol.result, sol.stats
 
 
 def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
@@ -115,10 +154,10 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
     if stepsize_controller is None:
         stepsize_controller = dfx.PIDController(rtol=rtol, atol=atol)
     adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
-    t, xs, zs, us, outs, result, stats = _solve(
+    t, xs, zs, us, outs, path_outs, result, stats = _solve(
         model, scenario, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
         adjoint, throw, outputs)
-    return Trajectory(t=t, x=xs, z=zs, u=us, outputs=outs, result=result,
+    return Trajectory(t=t, x=xs, z=zs, u=us, outputs=outs, path=path_outs, result=result,
                       num_steps=stats["num_steps"],
                       num_accepted_steps=stats["num_accepted_steps"],
                       num_rejected_steps=stats["num_rejected_steps"],
@@ -138,4 +177,13 @@ def trajectory_columns(traj: Trajectory, params: TruckParams) -> dict[str, np.nd
         v = np.asarray(getattr(traj.outputs, field)).reshape(len(cols["t"]), -1)
         for i, name in enumerate(names):
             cols[name] = v[:, i]
+    if traj.path is not None:
+        cols["s_path"] = np.asarray(traj.path.s)
+        for i, u in enumerate(("t", "s")):
+            cols[f"lateral_{u}"] = np.asarray(traj.path.lateral)[:, i]
+            cols[f"lane_margin_{u}"] = np.asarray(traj.path.lane_margin)[:, i]
     return cols
+
+
+PATH_OUTPUT_UNITS = {"s_path": "m", "lateral_t": "m", "lateral_s": "m", "lane_margin_t": "m",
+                     "lane_margin_s": "m"}

@@ -16,9 +16,10 @@ ALLOWED = {
     "tyres": set(),
     "forces": set(),
     "model": {"params", "state", "kinematics", "tyres", "forces"},
-    "controllers": {"state"},
-    "scenarios": {"controllers", "state"},
-    "simulate": {"model", "params", "scenarios", "state", "controllers"},
+    "paths": set(),
+    "controllers": {"state", "paths"},
+    "scenarios": {"controllers", "state", "paths"},
+    "simulate": {"model", "params", "scenarios", "state", "controllers", "paths", "kinematics"},
     "io": {"params"},
     "plotting": set(),
 }

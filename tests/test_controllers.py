@@ -14,32 +14,33 @@ def test_signals():
     np.testing.assert_allclose(jax.vmap(r)(jnp.array([2.0, 4.0])), [0.5, 1.5])
 
 
-def test_pi_saturates_and_stops_integrating_at_the_clamp():
-    pi = jt.PISlip(target=jt.Constant(20.0))
-    kappa, dI = pi(0.0, 10.0, 0.0)  # 10 m/s below target
-    assert float(kappa) == float(pi.kappa_max)  # 0.05 * 10 = 0.5 saturated at 0.15
-    assert float(dI) == 10.0
-    _, dI = pi(0.0, 10.0, float(pi.integral_max))
-    assert float(dI) == 0.0  # clamped: no further wind-up
-    _, dI = pi(0.0, 30.0, float(pi.integral_max))
-    assert float(dI) == -10.0  # but it unwinds at once when the error changes sign
-    kappa, _ = pi(0.0, 20.1, 1.0)
-    np.testing.assert_allclose(kappa, 0.05 * -0.1 + 0.05 * 1.0)
+def test_pi_saturates_and_stops_integrating():
+    pi = jt.PISlip()
+    kappa, dI = pi(10.0, 0.0)  # 10 m/s below target: 0.1 * 10 = 1.0, saturated at 0.15
+    assert float(kappa) == float(pi.kappa_max)
+    assert float(dI) == 0.0  # conditional integration: no wind-up while saturated
+    kappa, dI = pi(0.5, 0.2)  # not saturated: integrates
+    np.testing.assert_allclose([kappa, dI], [0.1 * 0.5 + 0.1 * 0.2, 0.5])
+    _, dI = pi(0.5, float(pi.integral_max))
+    assert float(dI) == 0.0  # clamped
+    _, dI = pi(-0.5, float(pi.integral_max))
+    assert float(dI) == -0.5  # and it unwinds at once when the error changes sign
 
 
 def test_closed_loop_speed_step_settles_without_windup():
     p = jt.TruckParams.nominal()
     v0, v1 = 50 / 3.6, 55 / 3.6
-    ctrl = jt.SteerWithSpeedControl(jt.Constant(0.0), jt.PISlip(target=jt.Constant(v1)))
+    ctrl = jt.SteerWithSpeedControl(jt.Constant(0.0), jt.Constant(v1))
     sc = jt.Scenario(name="step", duration=12.0, speed=v0, controller=ctrl, dt_save=0.1)
     tr = jt.simulate(jt.TractorSemitrailer(), sc, p)
     v = np.asarray(tr.state("vx"))
     overshoot = (v.max() - v1) / (v1 - v0)
-    assert overshoot < 0.25  # the loop is designed for damping 0.6 (about 10 % overshoot)
+    # the linear loop (3 s + 3) / (s^2 + 3 s + 3) overshoots a step by 16 % (its zero at -1)
+    assert 0.10 < overshoot < 0.20
     assert abs(v[-1] - v1) < 0.02 * (v1 - v0)
-    assert np.abs(np.asarray(tr.z[:, 0])).max() <= 3.0 + 1e-9  # integral within its clamp
+    assert np.abs(np.asarray(tr.z[:, 0])).max() <= 1.5 + 1e-9  # integral within its clamp
     # in steady state the integral carries the slip that balances the resistances
-    np.testing.assert_allclose(float(tr.u[-1, 1]), 0.05 * float(tr.z[-1, 0]), rtol=0.05)
+    np.testing.assert_allclose(float(tr.u[-1, 1]), 0.1 * float(tr.z[-1, 0]), rtol=0.05)
 
 
 def test_open_loop_inputs_reach_the_model():

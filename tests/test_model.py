@@ -226,7 +226,7 @@ def _single_track_yaw_rate(p: TruckParams, U, delta):
 def test_steady_yaw_rate_matches_linear_single_track(U):
     p = TruckParams.nominal()
     delta = 0.004
-    ctrl = jt.SteerWithSpeedControl(jt.Constant(delta), jt.PISlip(target=jt.Constant(U)))
+    ctrl = jt.SteerWithSpeedControl(jt.Constant(delta), jt.Constant(U))
     sc = jt.Scenario(name="steady", duration=40.0, speed=U, controller=ctrl, dt_save=1.0)
     tr = jt.simulate(MODEL, sc, p, rtol=1e-9, atol=1e-10)
     r = float(tr.x[-1, 8])

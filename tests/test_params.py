@@ -99,7 +99,7 @@ def test_dotted_names_get_set_and_alias():
     with pytest.raises(ParameterError, match="not a number"):
         p.update(["trailer.m=heavy"])
     names = p.leaf_names()
-    assert len(names) == len(set(names)) == 6 + 2 * 10 + 2 + 3 * 9
+    assert len(names) == len(set(names)) == 6 + 2 * 13 + 2 + 3 * 9
     for name in names:
         p.get(name)
 
