@@ -231,14 +231,26 @@ class PathFollower(AbstractController):
 
 class InputReplay(AbstractController):
     """Replays stored inputs `u` `(n, 3)` sampled at times `t` `(n,)` [s] open loop, by cubic
-    Hermite interpolation (Diffrax `CubicInterpolation`, backward differences): with the 100 Hz
-    samples a closed-loop run stores, it reproduces that run to within solver tolerance."""
+    Hermite interpolation (a Diffrax `CubicInterpolation`). With the inputs' time derivatives
+    `u_rate` (`Trajectory.u_rate`) the interpolation is exact to fourth order between samples;
+    without, derivatives are backward differences. With the 100 Hz samples of a closed-loop run
+    and their rates, the replay reproduces that run to within solver tolerance."""
 
     interpolation: dfx.CubicInterpolation
 
-    def __init__(self, t, u):
+    def __init__(self, t, u, u_rate=None):
         t = jnp.asarray(t)
-        coeffs = dfx.backward_hermite_coefficients(t, jnp.asarray(u, t.dtype))
+        u = jnp.asarray(u, t.dtype)
+        if u_rate is None:
+            coeffs = dfx.backward_hermite_coefficients(t, u)
+        else:
+            m = jnp.asarray(u_rate, t.dtype)
+            h = jnp.diff(t)[:, None]
+            dy = jnp.diff(u, axis=0)
+            m0, m1 = m[:-1], m[1:]
+            c = (3 * dy / h - 2 * m0 - m1) / h
+            d = (m0 + m1 - 2 * dy / h) / h**2
+            coeffs = (d, c, m0, u[:-1])  # y = a + b s + c s^2 + d s^3 on each interval
         self.interpolation = dfx.CubicInterpolation(t, coeffs)
 
     def init(self, x0, params):

@@ -5,13 +5,16 @@ A path is built on the host from segments, each a curvature profile kappa(s) [1/
 length [m]; heading and position are integrated on a fine grid (`ds` = 0.25 m, heading by the
 exact integral of the linear-in-s curvature between grid points, position by Simpson's rule:
 position error below 1e-6 m over 500 m), and stored as arrays. Queries interpolate linearly
-between grid points, so they are differentiable in the query point (`jnp.interp`), with no
-Python control flow on traced values.
+between grid points by cubic Hermite polynomials (position with the headings as tangents,
+heading with the curvatures as derivatives), so position and heading are continuously
+differentiable in s, and every query is differentiable in the query point, with no Python
+control flow on traced values.
 
 The nearest point of a query point P is found by a coarse search over every 20th grid point
-(5 m), a fine search in a fixed window of +-10 m around the best coarse point, and a projection
-onto the tangent there; the arc length found is differentiable in P (the discrete searches have
-zero derivative, the projection carries it). Paths must not come back within about 5 m of
+(5 m), a fine search in a fixed window of +-10 m around the best coarse point, a projection
+onto the tangent there and one Newton step on the interpolated path; the arc length found is
+differentiable in P (the discrete searches have zero derivative, the projection and Newton step
+carry it). Paths must not come back within about 5 m of
 themselves (none of the scenarios' do).
 
 The path is the centre line of the lane: lane edges lie `lane_width / 2` [m] (default 3.5 m
@@ -85,6 +88,7 @@ class Path(eqx.Module):
     y: jax.Array
     heading: jax.Array
     curvature: jax.Array
+    _curvature_end: jax.Array  # curvature at the end of each cell (jumps at segment joins)
     lane_width: float = eqx.field(static=True, default=3.5)
 
     @classmethod
@@ -113,24 +117,47 @@ class Path(eqx.Module):
         y = start[1] + np.concatenate([[0.0], np.cumsum(cy)])
         s = np.concatenate([s_start, [s0]])
         kappa = np.concatenate([k0, k1[-1:]])
+        kappa_end = np.concatenate([k1, k1[-1:]])
         return cls(s=jnp.asarray(s), x=jnp.asarray(x), y=jnp.asarray(y), heading=jnp.asarray(th),
-                   curvature=jnp.asarray(kappa), lane_width=lane_width)
+                   curvature=jnp.asarray(kappa), _curvature_end=jnp.asarray(kappa_end),
+                   lane_width=lane_width)
 
     @property
     def length(self) -> float:
         return float(self.s[-1])
 
+    def _cell(self, s):
+        """Grid cell of arc length `s` (clamped to the path) and the position in it."""
+        s = jnp.clip(s, self.s[0], self.s[-1])
+        i = jnp.clip(jnp.searchsorted(self.s, s, side="right") - 1, 0, self.s.shape[0] - 2)
+        i = jax.lax.stop_gradient(i)
+        h = self.s[i + 1] - self.s[i]
+        return i, (s - self.s[i]) / h, h
+
     def position(self, s):
-        """(x, y) [m] at arc length `s` [m] (clamped to the path)."""
-        return jnp.interp(s, self.s, self.x), jnp.interp(s, self.s, self.y)
+        """(x, y) [m] at arc length `s` [m] (clamped to the path): cubic Hermite interpolation
+        with the grid headings as tangents, so position and tangent are continuous in s."""
+        i, u, h = self._cell(s)
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+        th0, th1 = self.heading[i], self.heading[i + 1]
+        x = h00 * self.x[i] + h10 * h * jnp.cos(th0) + h01 * self.x[i + 1] + h11 * h * jnp.cos(th1)
+        y = h00 * self.y[i] + h10 * h * jnp.sin(th0) + h01 * self.y[i + 1] + h11 * h * jnp.sin(th1)
+        return x, y
 
     def heading_at(self, s):
-        """Heading [rad] at arc length `s`."""
-        return jnp.interp(s, self.s, self.heading)
+        """Heading [rad] at arc length `s`: cubic Hermite with the curvature as derivative."""
+        i, u, h = self._cell(s)
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+        k0, k1 = self.curvature[i], self._curvature_end[i]
+        return (h00 * self.heading[i] + h10 * h * k0 + h01 * self.heading[i + 1]
+                + h11 * h * k1)
 
     def curvature_at(self, s):
-        """Curvature [1/m] at arc length `s`."""
-        return jnp.interp(s, self.s, self.curvature)
+        """Curvature [1/m] at arc length `s` (linear in each grid cell, as the segments)."""
+        i, u, _ = self._cell(s)
+        return self.curvature[i] + u * (self._curvature_end[i] - self.curvature[i])
 
     def project(self, px, py):
         """(arc length [m], signed lateral offset [m], > 0 left of the path) of the nearest
@@ -141,29 +168,41 @@ class Path(eqx.Module):
         lo = jnp.clip(coarse - _WINDOW, 0, max(n - 2 * _WINDOW - 1, 0))
         wx = jax.lax.dynamic_slice_in_dim(xs, lo, min(2 * _WINDOW + 1, n))
         wy = jax.lax.dynamic_slice_in_dim(ys, lo, min(2 * _WINDOW + 1, n))
-        i = lo + jnp.argmin((wx - px) ** 2 + (wy - py) ** 2)
-        i = jax.lax.stop_gradient(i)
-        th = self.heading[i]
-        c, s_ = jnp.cos(th), jnp.sin(th)
-        dx, dy = px - xs[i], py - ys[i]
-        along = dx * c + dy * s_
-        s = jnp.clip(self.s[i] + along, self.s[0], self.s[-1])
+        i = jax.lax.stop_gradient(lo + jnp.argmin((wx - px) ** 2 + (wy - py) ** 2))
+        # projection onto the tangent at the grid point, then two Newton steps on the smooth
+        # interpolated path: s is smooth in (px, py) whichever grid point the search found,
+        # and its derivative is the tangent / (1 - kappa * offset)
+        c, s_ = jnp.cos(self.heading[i]), jnp.sin(self.heading[i])
+        s = self.s[i] + (px - xs[i]) * c + (py - ys[i]) * s_
+        for _ in range(2):
+            qx, qy = self.position(s)
+            th, k = self.heading_at(s), self.curvature_at(s)
+            dx, dy = px - qx, py - qy
+            lateral = -dx * jnp.sin(th) + dy * jnp.cos(th)
+            s = jnp.clip(s + (dx * jnp.cos(th) + dy * jnp.sin(th)) / (1.0 - k * lateral),
+                         self.s[0], self.s[-1])
         qx, qy = self.position(s)
         th = self.heading_at(s)
-        lateral = -(px - qx) * jnp.sin(th) + (py - qy) * jnp.cos(th)
-        return s, lateral
+        return s, -(px - qx) * jnp.sin(th) + (py - qy) * jnp.cos(th)
 
 
 class SpeedProfile(eqx.Module):
-    """Target speed [m/s] as a piecewise-linear function of arc length [m] along the path
-    (constant beyond the knots)."""
+    """Target speed [m/s] as a function of arc length [m] along the path: smoothstep
+    transitions `v_i + (v_i+1 - v_i) (3 x^2 - 2 x^3)` between the knots `(s_i, v_i)`, constant
+    beyond them. Continuously differentiable, so the PI slip command has no kinks (which keeps
+    the stored inputs exactly replayable); a linear ramp between two knots becomes an S-curve
+    with 1.5 times the mean acceleration at its middle."""
 
     s: jax.Array
     v: jax.Array
 
     def __call__(self, s):
-        return jnp.interp(s, self.s, self.v)
+        i = jnp.clip(jnp.searchsorted(self.s, s, side="right") - 1, 0, self.s.shape[0] - 2)
+        i = jax.lax.stop_gradient(i)
+        x = jnp.clip((s - self.s[i]) / (self.s[i + 1] - self.s[i]), 0.0, 1.0)
+        return self.v[i] + (self.v[i + 1] - self.v[i]) * x * x * (3.0 - 2.0 * x)
 
 
 def constant_speed(v: float) -> SpeedProfile:
+    """A constant target speed `v` [m/s]."""
     return SpeedProfile(s=jnp.array([0.0, 1.0]), v=jnp.array([v, v]))

@@ -15,7 +15,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from .controllers import AbstractController, Constant, PathFollower, Ramp, SteerWithSpeedControl
-from .paths import Path, SpeedProfile, arc, clothoid, constant_speed, lane_change, straight
+from .paths import (
+    Path,
+    Segment,
+    SpeedProfile,
+    arc,
+    clothoid,
+    constant_speed,
+    lane_change,
+    straight,
+)
 from .state import straight_running
 
 
@@ -59,24 +68,26 @@ def ramp_steer(*, speed_kmh: float = 50.0, delta_final_deg: float = 8.0, ramp_ti
 
 
 # Closed-loop scenarios. Geometry: the hitch starts at the origin heading along +X; the path
-# starts LEAD metres behind it (so the whole combination starts on the path) and runs TAIL metres
-# of straight beyond the manoeuvre (so the look-ahead always finds a goal). Arc lengths below
-# are measured from the hitch's start position.
+# starts LEAD metres behind it (so the whole combination starts on the path) and continues the
+# last segment's curvature for TAIL metres beyond the manoeuvre (so the look-ahead and preview
+# always find the same road, and the run ends without an artificial change of curvature).
+# Arc lengths below are measured from the hitch's start position.
 LEAD, TAIL = 20.0, 80.0
 
 
 def _path(segments, lane_width):
-    return Path.from_segments([straight(LEAD), *segments, straight(TAIL)], start=(-LEAD, 0.0),
-                              lane_width=lane_width)
+    k_end = float(segments[-1].curvature(segments[-1].length))
+    return Path.from_segments([straight(LEAD), *segments, Segment(TAIL, k_end, k_end)],
+                              start=(-LEAD, 0.0), lane_width=lane_width)
 
 
-def increasing_curve(*, speed_kmh: float = 45.0, radius: float = 35.0, duration: float = 22.0,
+def increasing_curve(*, speed_kmh: float = 45.0, radius: float = 35.0, duration: float = 22.4,
                      lane_width: float = 3.5, dt_save: float = 0.01) -> Scenario:
     """IC (the paper's increasing curve): 45 km/h; 30 m straight, a clothoid whose curvature
     rises linearly from 0 to 1/35 1/m over 200 m, then 50 m of the 35 m-radius arc (left turn).
     Nominal peak lateral acceleration v^2 / R = 4.46 m/s^2, close to the rollover region of
-    this vehicle: that is the point of the scenario. 22 s take the tractor to the end of the
-    arc."""
+    this vehicle: that is the point of the scenario. 22.4 s take the hitch to the end of the
+    50 m of arc."""
     v = speed_kmh / 3.6
     path = _path([straight(30.0), clothoid(200.0, 0.0, 1.0 / radius), arc(50.0, radius)],
                  lane_width)
@@ -89,8 +100,9 @@ def overtake(*, speed_kmh: float = 65.0, final_speed_kmh: float = 85.0, lane_wid
              duration: float = 22.0, dt_save: float = 0.01) -> Scenario:
     """OT (the paper's overtake): starts at 65 km/h in the right lane; 30 m straight, a lane
     change to the left lane (3.5 m) over 90 m, 150 m in the left lane while the target speed
-    rises linearly in arc length to 85 km/h, a lane change back over 110 m, then straight at
-    85 km/h. 22 s end about 60 m after the return to the right lane."""
+    rises to 85 km/h (a smoothstep in arc length of the drive axle, `SpeedProfile`), a lane
+    change back over 110 m, then straight at 85 km/h. 22 s end about 60 m after the return to
+    the right lane."""
     v0, v1 = speed_kmh / 3.6, final_speed_kmh / 3.6
     path = _path([straight(30.0), lane_change(90.0, lane_width), straight(150.0),
                   lane_change(110.0, -lane_width), straight(100.0)], lane_width)

@@ -52,7 +52,8 @@ class Trajectory(eqx.Module):
 
     - `t` [s], `x` the flat states (`state_names`), `z` the controller states, `u` the inputs
       `(delta_f, kappa_left, kappa_right)` (sampled at the save times, 100 Hz by default, and
-      replayable with `InputReplay(t, u)`), `outputs` an `Outputs` of arrays over time and
+      replayable with `InputReplay(t, u, u_rate)`), `u_rate` their time derivatives (`None`
+      with `outputs=False`), `outputs` an `Outputs` of arrays over time and
       `path` the `PathOutputs` of a closed-loop scenario (both `None` when
       `simulate(..., outputs=False)`, `path` also for scenarios without a path);
     - `result` the Diffrax `RESULTS` of the solve, `num_steps`, `num_accepted_steps`,
@@ -63,6 +64,7 @@ class Trajectory(eqx.Module):
     x: jax.Array
     z: jax.Array
     u: jax.Array
+    u_rate: jax.Array | None
     outputs: Outputs | None
     path: PathOutputs | None
     result: dfx.RESULTS
@@ -106,12 +108,18 @@ def _solve(model, scenario, controller, params, x0, ts, solver, stepsize_control
         throw=throw)
     xs, zs = sol.ys[:, :n], sol.ys[:, n:]
     us = jax.vmap(lambda t, x, z: controller(t, x, z, params)[0])(sol.ts, xs, zs)
-    outs = path_outs = None
+    outs = path_outs = u_rate = None
     if with_outputs:
+        # d u / dt along the solution (for exact Hermite replay of the inputs)
+        def rate(t, y):
+            inputs = lambda t_, y_: controller(t_, y_[:n], y_[n:], params)[0]
+            return jax.jvp(inputs, (t, y), (jnp.ones_like(t), field(t, y, params)))[1]
+
+        u_rate = jax.vmap(rate)(sol.ts, sol.ys)
         outs = jax.vmap(lambda x, u: model.outputs(x, u, params))(xs, us)
         if scenario.path is not None:
             path_outs = jax.vmap(lambda x: path_outputs(scenario.path, x, params))(xs)
-    return sol.ts, xs, zs, us, outs, path_outs, sol.result, sol.stats
+    return sol.ts, xs, zs, us, u_rate, outs, path_outs, sol.result, sol.stats
 
 
 def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
@@ -135,7 +143,8 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
       `dt0`, for fixed steps).
     - `ts`: output times [s]; default `scenario.save_times()`.
     - `max_steps`: solver step limit.
-    - `adjoint`: default `diffrax.RecursiveCheckpointAdjoint()` (reverse mode); use
+    - `adjoint`: default `diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)` (reverse
+      mode; one checkpoint per step, see the comment in the code for why); use
       `diffrax.ForwardMode()` for `jax.jacfwd`.
     - `throw`: raise on solver failure. Under `vmap` pass `throw=False` and read
       `Trajectory.success`, so one failed sample never fails the batch.
@@ -153,11 +162,18 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
     solver = dfx.Tsit5() if solver is None else solver
     if stepsize_controller is None:
         stepsize_controller = dfx.PIDController(rtol=rtol, atol=atol)
-    adjoint = dfx.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
-    t, xs, zs, us, outs, path_outs, result, stats = _solve(
+    if adjoint is None:
+        # One checkpoint per possible step. With the default (about sqrt(2 max_steps))
+        # checkpoints, diffrax 0.7.2 (equinox 0.13.8, jax 0.10.2) returned reverse-mode
+        # gradients 1-2 % wrong for solves longer than the checkpoints with SaveAt(ts)
+        # (measured here on a damped oscillator against forward mode, DirectAdjoint and finite
+        # differences; tests/test_closed_loop.py checks it on a 1200-step closed loop).
+        adjoint = dfx.RecursiveCheckpointAdjoint(checkpoints=max_steps)
+    t, xs, zs, us, u_rate, outs, path_outs, result, stats = _solve(
         model, scenario, controller, params, x0, ts, solver, stepsize_controller, dt0, max_steps,
         adjoint, throw, outputs)
-    return Trajectory(t=t, x=xs, z=zs, u=us, outputs=outs, path=path_outs, result=result,
+    return Trajectory(t=t, x=xs, z=zs, u=us, u_rate=u_rate, outputs=outs, path=path_outs,
+                      result=result,
                       num_steps=stats["num_steps"],
                       num_accepted_steps=stats["num_accepted_steps"],
                       num_rejected_steps=stats["num_rejected_steps"],
