@@ -1,5 +1,6 @@
 """Model-core benchmark: XLA cost of one `rhs` call, one 5 s ramp-steer rollout, and a vmapped
-batch of 100 rollouts with perturbed trailer parameters, against a baseline in the same run.
+batch of 100 rollouts with perturbed trailer parameters, against a baseline in the same run;
+and the closed-loop increasing-curve and overtake rollouts (22 s, pure pursuit + PI).
 
 Baseline: the same model stated by Kane's method with automatic differentiation
 (`TractorSemitrailer.mass_and_forcing_ad`, dense 8x8 solve), i.e. a straightforward port.
@@ -97,14 +98,22 @@ def main():
         f"vmap{args.batch}": (vmapped(prod, True), (batch,)),
         f"vmap{args.batch}_baseline_ad": (vmapped(base, False), (batch,)),
     }
+    for name in ("increasing-curve", "overtake"):  # the paper's closed-loop scenarios, 22 s
+        csc = jt.get_scenario(name)
+        cases[f"closed_loop_{name}"] = (
+            lambda q, csc=csc: jt.simulate(prod, csc, q, validate=False).x, (p,))
+        cases[f"closed_loop_{name}_states_only"] = (
+            lambda q, csc=csc: jt.simulate(prod, csc, q, outputs=False, validate=False).x, (p,))
     first = {name: compile_and_first(fn, *a)[0] for name, (fn, a) in cases.items()}
     timing = interleaved(cases, repeats=args.repeats)
     steps = int(jt.simulate(prod, sc, p).num_steps)
+    closed_steps = {n: int(jt.simulate(prod, jt.get_scenario(n), p).num_steps)
+                    for n in ("increasing-curve", "overtake")}
     result = {
         "benchmark": "model_core", "machine": machine(), "rhs_cost": cost,
         "scenario": {"name": sc.name, "duration_s": sc.duration, "saved_points":
                      len(sc.save_times()), "solver": "Tsit5 PID rtol 1e-6 atol 1e-8",
-                     "num_steps": steps},
+                     "num_steps": steps, "closed_loop_num_steps": closed_steps},
         "compile_s": {k: v - timing[k]["median_s"] for k, v in first.items()},
         "run_s": timing,
         "ratios_baseline_over_production": {

@@ -53,3 +53,19 @@ def test_params_prints_toml_that_reads_back():
     assert r.returncode == 0
     q = jt.params_from_toml(r.stdout)
     assert float(q.trailer.Izz) == 1.5e5 and q.axles.names == ("front", "drive", "trailer")
+
+
+def test_closed_loop_scenario_writes_path_outputs_and_plan_view(tmp_path):
+    out, png = tmp_path / "ic.npz", tmp_path / "ic.png"
+    r = _run("simulate", "--scenario", "increasing-curve", "--out", str(out), "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    assert "lateral deviation RMS" in r.stdout
+    assert png.stat().st_size > 20_000
+    with np.load(out) as f:
+        for name in ("lateral_t", "lateral_s", "lane_margin_t", "lane_margin_s", "s_path",
+                     "path_x", "path_y", "path_heading", "delta_f"):
+            assert name in f.files, name
+        meta = json.loads(str(f["metadata"]))
+        assert meta["units"]["lateral_t"] == "m" and meta["path"]["lane_width_m"] == 3.5
+        assert np.sqrt(np.mean(f["lateral_t"] ** 2)) < 0.2
+        assert f["s_path"][-1] > 280  # the hitch has driven the manoeuvre's 280 m
