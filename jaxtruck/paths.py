@@ -2,20 +2,20 @@
 concatenation; differentiable nearest-point and look-ahead queries.
 
 A path is built on the host from segments, each a curvature profile kappa(s) [1/m] over its
-length [m]; heading and position are integrated on a fine grid (`ds` = 0.25 m, heading by the
-exact integral of the linear-in-s curvature between grid points, position by Simpson's rule:
-position error below 1e-6 m over 500 m), and stored as arrays. Queries interpolate linearly
-between grid points by cubic Hermite polynomials (position with the headings as tangents,
-heading with the curvatures as derivatives), so position and heading are continuously
-differentiable in s, and every query is differentiable in the query point, with no Python
-control flow on traced values.
+length [m]; heading and position are integrated on a fine grid (`DS` = 0.25 m) by Simpson's rule
+(exact for the heading of straights, arcs and clothoids, fourth order for the lane change;
+position within 1e-6 m of the Fresnel integrals over a 200 m clothoid, a test checks it), and
+stored as arrays. Queries interpolate between grid points by cubic Hermite polynomials
+(position with the headings as tangents, heading with the curvatures as derivatives), so
+position and heading are continuously differentiable in s, and every query is differentiable
+in the query point, with no Python control flow on traced values.
 
 The nearest point of a query point P is found by a coarse search over every 20th grid point
 (5 m), a fine search in a fixed window of +-10 m around the best coarse point, a projection
-onto the tangent there and one Newton step on the interpolated path; the arc length found is
-differentiable in P (the discrete searches have zero derivative, the projection and Newton step
-carry it). Paths must not come back within about 5 m of
-themselves (none of the scenarios' do).
+onto the tangent there and two Newton steps on the interpolated path; the arc length found is
+differentiable in P (the discrete searches have zero derivative, the projection and Newton
+steps carry it). Paths must not come back within about 10 m of themselves (none of the
+scenarios' do).
 
 The path is the centre line of the lane: lane edges lie `lane_width / 2` [m] (default 3.5 m
 lane) to each side, following the path through lane changes.
