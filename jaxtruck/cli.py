@@ -95,6 +95,11 @@ def _cmd_simulate(args):
 
 
 def main(argv=None) -> int:
+    import jax
+
+    # float64 is the reference; it must be in force before any array of the package is made
+    argv = sys.argv[1:] if argv is None else list(argv)
+    jax.config.update("jax_enable_x64", "--float32" not in argv)
     from .params import ParameterError
     from .scenarios import SCENARIOS
 
@@ -121,10 +126,6 @@ def main(argv=None) -> int:
     pp.set_defaults(func=_cmd_params)
 
     args = ap.parse_args(argv)
-    import jax
-
-    # float64 is the reference; it must be set before any parameter array is made
-    jax.config.update("jax_enable_x64", not getattr(args, "float32", False))
     try:
         return args.func(args)
     except ParameterError as e:

@@ -156,8 +156,10 @@ class OpenLoop(AbstractController):
     """Inputs as signals of time: steering and the two drive slip ratios."""
 
     steer: AbstractSignal
-    kappa_left: AbstractSignal = Constant(0.0)
-    kappa_right: AbstractSignal = Constant(0.0)
+    # default factories, so that default arrays take the precision in force when the
+    # controller is built, not when this module was imported
+    kappa_left: AbstractSignal = eqx.field(default_factory=lambda: Constant(0.0))
+    kappa_right: AbstractSignal = eqx.field(default_factory=lambda: Constant(0.0))
 
     def init(self, x0, params):
         return jnp.zeros(0, x0.dtype)
@@ -173,7 +175,7 @@ class SteerWithSpeedControl(AbstractController):
 
     steer: AbstractSignal
     target: AbstractSignal  # [m/s]
-    pi: PISlip = PISlip()
+    pi: PISlip = eqx.field(default_factory=PISlip)
 
     def init(self, x0, params):
         return jnp.zeros(1, x0.dtype)
@@ -201,8 +203,8 @@ class PathFollower(AbstractController):
 
     path: Path
     speed: SpeedProfile
-    pursuit: PurePursuit = PurePursuit()
-    pi: PISlip = PISlip()
+    pursuit: PurePursuit = eqx.field(default_factory=PurePursuit)
+    pi: PISlip = eqx.field(default_factory=PISlip)
 
     def init(self, x0, params):
         return jnp.zeros(2, x0.dtype)

@@ -3,7 +3,8 @@
 Parameter file layout (every value in SI units; `jaxtruck params` prints the nominal set):
 
     g = 9.81            # top-level scalars: g, rho, h_H, c1, c2, mu
-    [tractor]           # Unit fields: m, x_G, h, Ixx, Iyy, Izz, Ixz, cdA, x_a, h_a
+    [tractor]           # Unit fields: m, x_G, h, Ixx, Iyy, Izz, Ixz, cdA, x_a, h_a,
+                        # x_front, x_rear, width
     [trailer]
     [fifth_wheel]       # k5, c5
     [[axles]]           # one table per axle group, in order: name, unit ("tractor" or

@@ -198,11 +198,3 @@ def unsprung_point_velocity_world(v_H, yaw, dyaw, rho):
     """Velocity of a point with coordinates `rho` in the unsprung (yaw-only) frame."""
     return v_H + jnp.cross(dyaw * E_Z, rot_z(yaw) @ rho)
 
-
-def body_rates(roll, pitch, droll, dpitch, dyaw):
-    """Body angular rates (p, q, r) in sprung axes from Euler rates (`model.md` 2.3)."""
-    p = droll - dyaw * jnp.sin(pitch)
-    q = dpitch * jnp.cos(roll) + dyaw * jnp.sin(roll) * jnp.cos(pitch)
-    r = -dpitch * jnp.sin(roll) + dyaw * jnp.cos(roll) * jnp.cos(pitch)
-    return p, q, r
-

@@ -221,6 +221,9 @@ class TractorSemitrailer(eqx.Module):
         sigma = jnp.repeat(ax.sigma, 2)
         alpha_dot = self.tyre.slip_rate(alpha, vx_n, vy_n, sigma, self.v_min)
         C_alpha, C_kappa = jnp.repeat(ax.C_alpha, 2), jnp.repeat(ax.C_kappa, 2)
+        # the axle's lateral force for the load transfer is the linear C_alpha alpha (model.md
+        # 2.7): the loads then do not depend on themselves through a saturating tyre (no
+        # algebraic loop); with `LinearTyre(saturate=True)` this is the unsaturated force
         Fy_axle = jnp.repeat((C_alpha * alpha * cd).reshape(-1, 2).sum(-1), 2)
         arb_roll = jnp.repeat(ax.k_arb * lay.spread_axles(roll), 2)
         fz, fz_raw = forces.normal_loads(F0, Fs - F0, sn, wn, trk, arb_roll, params.h_H, Fy_axle)
@@ -312,8 +315,9 @@ class TractorSemitrailer(eqx.Module):
         return jnp.diag(diag).at[np.ix_(speeds, speeds)].set(M_u)
 
     def residual(self, t, x, xdot, u, params: TruckParams):
-        """The paper's implicit residual F(x, x', u, p, t) = M(x, p) x' - f(x, u, p, t)
-        (`model.md` 2.10): zero exactly when x' is the vector field."""
+        """The paper's implicit residual F(x, x', u, p, t) = M x' - f(x, u, p, t)
+        (`model.md` 2.10; M depends on x, p and the steering, see `mass_matrix`): zero exactly
+        when x' is the vector field."""
         ev = self._evaluate(x, u, params)
         M_u, f_u = self._assemble(ev, x.dtype)
         M = self._full_mass(M_u, ev, x)

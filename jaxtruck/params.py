@@ -410,16 +410,5 @@ def _resolve(params: TruckParams, name: str):
         return (lambda p: getattr(getattr(p, parts[0]), parts[1])), None, f
     raise ParameterError(f"unknown parameter {name!r}; known: {', '.join(params.leaf_names())}")
 
-
-def describe(params: TruckParams) -> list[tuple[str, float, str, str, str]]:
-    """(name, value, unit, source, meaning) for every scalar parameter, for tables and docs."""
-    rows = []
-    for name in params.leaf_names():
-        _, idx, f = _resolve(params, name)
-        v = float(np.asarray(params.get(name)))
-        rows.append((name, v, f.metadata["unit"], source_of(name), f.metadata["doc"]))
-    return rows
-
-
 for _cls in (Unit, FifthWheel, AxleGroups, TruckParams):
     _document(_cls)

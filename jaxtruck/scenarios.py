@@ -101,7 +101,7 @@ def overtake(*, speed_kmh: float = 65.0, final_speed_kmh: float = 85.0, lane_wid
     """OT (the paper's overtake): starts at 65 km/h in the right lane; 30 m straight, a lane
     change to the left lane (3.5 m) over 90 m, 150 m in the left lane while the target speed
     rises to 85 km/h (a smoothstep in arc length of the drive axle, `SpeedProfile`), a lane
-    change back over 110 m, then straight at 85 km/h. 22 s end about 60 m after the return to
+    change back over 110 m, then straight at 85 km/h. 22 s end about 80 m after the return to
     the right lane."""
     v0, v1 = speed_kmh / 3.6, final_speed_kmh / 3.6
     path = _path([straight(30.0), lane_change(90.0, lane_width), straight(150.0),

@@ -181,7 +181,8 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
 
 
 def trajectory_columns(traj: Trajectory, params: TruckParams) -> dict[str, np.ndarray]:
-    """Every state, input and output of a (single) trajectory as named NumPy columns."""
+    """Every state, input and output (when computed) of a (single) trajectory as named NumPy
+    columns."""
     cols = {"t": np.asarray(traj.t)}
     x = np.asarray(traj.x)
     for i, name in enumerate(traj.state_names):
@@ -189,15 +190,16 @@ def trajectory_columns(traj: Trajectory, params: TruckParams) -> dict[str, np.nd
     u = np.asarray(traj.u)
     for i, name in enumerate(INPUT_NAMES):
         cols[name] = u[:, i]
-    for field, names in output_names(params).items():
-        v = np.asarray(getattr(traj.outputs, field)).reshape(len(cols["t"]), -1)
-        for i, name in enumerate(names):
-            cols[name] = v[:, i]
+    if traj.outputs is not None:  # None after simulate(..., outputs=False)
+        for field, names in output_names(params).items():
+            v = np.asarray(getattr(traj.outputs, field)).reshape(len(cols["t"]), -1)
+            for i, name in enumerate(names):
+                cols[name] = v[:, i]
     if traj.path is not None:
         cols["s_path"] = np.asarray(traj.path.s)
-        for i, u in enumerate(("t", "s")):
-            cols[f"lateral_{u}"] = np.asarray(traj.path.lateral)[:, i]
-            cols[f"lane_margin_{u}"] = np.asarray(traj.path.lane_margin)[:, i]
+        for i, unit in enumerate(("t", "s")):
+            cols[f"lateral_{unit}"] = np.asarray(traj.path.lateral)[:, i]
+            cols[f"lane_margin_{unit}"] = np.asarray(traj.path.lane_margin)[:, i]
     return cols
 
 
