@@ -69,3 +69,19 @@ def test_closed_loop_scenario_writes_path_outputs_and_plan_view(tmp_path):
         assert meta["units"]["lateral_t"] == "m" and meta["path"]["lane_width_m"] == 3.5
         assert np.sqrt(np.mean(f["lateral_t"] ** 2)) < 0.2
         assert f["s_path"][-1] > 280  # the hitch has driven the manoeuvre's 280 m
+
+
+def test_defaults_take_the_precision_in_force_when_built():
+    code = ("import jaxtruck as jt, jax; jax.config.update('jax_enable_x64', True); "
+            "c = jt.get_scenario('overtake').controller; "
+            "assert c.pi.kp.dtype == 'float64' and c.pursuit.k_v.dtype == 'float64'")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+
+
+def test_columns_without_outputs():
+    p = jt.TruckParams.nominal()
+    tr = jt.simulate(jt.TractorSemitrailer(), jt.ramp_steer(duration=0.5, dt_save=0.1), p,
+                     outputs=False)
+    cols = jt.trajectory_columns(tr, p)
+    assert set(cols) == {"t", *jt.STATE_NAMES, *jt.INPUT_NAMES}
