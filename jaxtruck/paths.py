@@ -134,30 +134,33 @@ class Path(eqx.Module):
         h = self.s[i + 1] - self.s[i]
         return i, (s - self.s[i]) / h, h
 
-    def position(self, s):
-        """(x, y) [m] at arc length `s` [m] (clamped to the path): cubic Hermite interpolation
-        with the grid headings as tangents, so position and tangent are continuous in s."""
+    def frame(self, s):
+        """(x, y [m], heading [rad], curvature [1/m]) at arc length `s` [m], from one grid-cell
+        lookup: cubic Hermite interpolation of the position with the grid headings as tangents
+        and of the heading with the curvatures as derivatives (both continuously
+        differentiable in s), the curvature linear in each cell, as the segments."""
         i, u, h = self._cell(s)
         h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
         h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
         th0, th1 = self.heading[i], self.heading[i + 1]
+        k0, k1 = self.curvature[i], self._curvature_end[i]
         x = h00 * self.x[i] + h10 * h * jnp.cos(th0) + h01 * self.x[i + 1] + h11 * h * jnp.cos(th1)
         y = h00 * self.y[i] + h10 * h * jnp.sin(th0) + h01 * self.y[i + 1] + h11 * h * jnp.sin(th1)
+        heading = h00 * th0 + h10 * h * k0 + h01 * th1 + h11 * h * k1
+        return x, y, heading, k0 + u * (k1 - k0)
+
+    def position(self, s):
+        """(x, y) [m] at arc length `s` [m] (clamped to the path), see `frame`."""
+        x, y, _, _ = self.frame(s)
         return x, y
 
     def heading_at(self, s):
-        """Heading [rad] at arc length `s`: cubic Hermite with the curvature as derivative."""
-        i, u, h = self._cell(s)
-        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
-        k0, k1 = self.curvature[i], self._curvature_end[i]
-        return (h00 * self.heading[i] + h10 * h * k0 + h01 * self.heading[i + 1]
-                + h11 * h * k1)
+        """Heading [rad] at arc length `s`, see `frame`."""
+        return self.frame(s)[2]
 
     def curvature_at(self, s):
-        """Curvature [1/m] at arc length `s` (linear in each grid cell, as the segments)."""
-        i, u, _ = self._cell(s)
-        return self.curvature[i] + u * (self._curvature_end[i] - self.curvature[i])
+        """Curvature [1/m] at arc length `s`, see `frame`."""
+        return self.frame(s)[3]
 
     def project(self, px, py):
         """(arc length [m], signed lateral offset [m], > 0 left of the path) of the nearest
@@ -175,14 +178,12 @@ class Path(eqx.Module):
         c, s_ = jnp.cos(self.heading[i]), jnp.sin(self.heading[i])
         s = self.s[i] + (px - xs[i]) * c + (py - ys[i]) * s_
         for _ in range(2):
-            qx, qy = self.position(s)
-            th, k = self.heading_at(s), self.curvature_at(s)
+            qx, qy, th, k = self.frame(s)
             dx, dy = px - qx, py - qy
             lateral = -dx * jnp.sin(th) + dy * jnp.cos(th)
             s = jnp.clip(s + (dx * jnp.cos(th) + dy * jnp.sin(th)) / (1.0 - k * lateral),
                          self.s[0], self.s[-1])
-        qx, qy = self.position(s)
-        th = self.heading_at(s)
+        qx, qy, th, _ = self.frame(s)
         return s, -(px - qx) * jnp.sin(th) + (py - qy) * jnp.cos(th)
 
 
