@@ -64,6 +64,37 @@ class Sine(AbstractSignal):
 
 
 # ---------------------------------------------------------------- controllers
+def _hermite(t, u, u_rate=None) -> dfx.CubicInterpolation:
+    """Cubic Hermite interpolation of samples `u` `(n, ...)` at times `t` `(n,)`, with the
+    derivatives `u_rate` at the samples or, without them, backward differences."""
+    t = jnp.asarray(t)
+    u = jnp.asarray(u, t.dtype)
+    if u_rate is None:
+        return dfx.CubicInterpolation(t, dfx.backward_hermite_coefficients(t, u))
+    m = jnp.asarray(u_rate, t.dtype)
+    h = jnp.diff(t).reshape((-1,) + (1,) * (u.ndim - 1))
+    dy = jnp.diff(u, axis=0)
+    m0, m1 = m[:-1], m[1:]
+    c = (3 * dy / h - 2 * m0 - m1) / h
+    d = (m0 + m1 - 2 * dy / h) / h**2
+    return dfx.CubicInterpolation(t, (d, c, m0, u[:-1]))  # a + b s + c s^2 + d s^3
+
+
+class Sampled(AbstractSignal):
+    """A signal given by samples `v` at times `t` [s] (cubic Hermite between them, with the
+    sample derivatives `rate` when given, else backward differences); held at the end values
+    outside the samples' span."""
+
+    interpolation: dfx.CubicInterpolation
+
+    def __init__(self, t, v, rate=None):
+        self.interpolation = _hermite(t, v, rate)
+
+    def __call__(self, t):
+        ts = self.interpolation.ts
+        return self.interpolation.evaluate(jnp.clip(t, ts[0], ts[-1]))
+
+
 class AbstractController(eqx.Module):
     """Produces the inputs from time, vehicle state and the controller's own state."""
 
@@ -220,6 +251,11 @@ class PathFollower(AbstractController):
         hy = x[SL_POS][1] - params.tractor.x_G * s
         return hx + x_r * c, hy + x_r * s, x_f - x_r
 
+    def target_speed(self, x, params):
+        """The target speed [m/s] at the reference point's arc length."""
+        px, py, _ = self.reference_point(x, params)
+        return self.speed(self.path.project(px, py)[0])
+
     def __call__(self, t, x, z, params):
         delta, integral = z[0], z[1]
         px, py, wheelbase = self.reference_point(x, params)
@@ -241,19 +277,7 @@ class InputReplay(AbstractController):
     interpolation: dfx.CubicInterpolation
 
     def __init__(self, t, u, u_rate=None):
-        t = jnp.asarray(t)
-        u = jnp.asarray(u, t.dtype)
-        if u_rate is None:
-            coeffs = dfx.backward_hermite_coefficients(t, u)
-        else:
-            m = jnp.asarray(u_rate, t.dtype)
-            h = jnp.diff(t)[:, None]
-            dy = jnp.diff(u, axis=0)
-            m0, m1 = m[:-1], m[1:]
-            c = (3 * dy / h - 2 * m0 - m1) / h
-            d = (m0 + m1 - 2 * dy / h) / h**2
-            coeffs = (d, c, m0, u[:-1])  # y = a + b s + c s^2 + d s^3 on each interval
-        self.interpolation = dfx.CubicInterpolation(t, coeffs)
+        self.interpolation = _hermite(t, u, u_rate)
 
     def init(self, x0, params):
         return jnp.zeros(0, x0.dtype)

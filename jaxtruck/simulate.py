@@ -88,22 +88,58 @@ class Trajectory(eqx.Module):
         return self.x[..., self.state_names.index(name)]
 
 
+class ClosedLoop(eqx.Module):
+    """The composed system of `model` and `controller`: the state y = (x, z) of the vehicle's
+    flat state x (n entries) and the controller state z. `simulate` integrates `field`; the
+    sensitivity equations use `residual` and `mass_matrix`, the paper's implicit form
+    F(y, y') = (M(x, u) x' - f(x, u), z' - g(t, x, z)) with u = u(t, x, z)."""
+
+    model: TractorSemitrailer
+    controller: AbstractController
+    n: int = eqx.field(static=True)
+
+    def initial(self, x0, params) -> jax.Array:
+        """y(0) = (x0, the controller's initial state)."""
+        return jnp.concatenate([x0, self.controller.init(x0, params)])
+
+    def inputs(self, t, y, params) -> jax.Array:
+        """u(t, x, z) `(delta_f, kappa_left, kappa_right)`."""
+        return self.controller(t, y[:self.n], y[self.n:], params)[0]
+
+    def field(self, t, y, params) -> jax.Array:
+        """y' of the composed system."""
+        x, z = y[:self.n], y[self.n:]
+        u, dz = self.controller(t, x, z, params)
+        return jnp.concatenate([self.model.vector_field(t, x, u, params), dz])
+
+    def residual(self, t, y, ydot, params) -> jax.Array:
+        """F(t, y, y', p): zero exactly when y' = `field(t, y, p)`."""
+        x, z = y[:self.n], y[self.n:]
+        u, dz = self.controller(t, x, z, params)
+        return jnp.concatenate([self.model.residual(t, x, ydot[:self.n], u, params),
+                                ydot[self.n:] - dz])
+
+    def mass_matrix(self, t, y, params) -> jax.Array:
+        """dF/dy': the model's mass matrix, and the identity for the controller states."""
+        u = self.inputs(t, y, params)
+        nz = y.shape[0] - self.n
+        M = self.model.mass_matrix(y[:self.n], u, params)
+        return jnp.block([[M, jnp.zeros((self.n, nz), y.dtype)],
+                          [jnp.zeros((nz, self.n), y.dtype), jnp.eye(nz, dtype=y.dtype)]])
+
+
 @eqx.filter_jit
 def _solve(model, scenario, controller, params, x0, ts, solver, stepsize_controller, dt0,
            max_steps, adjoint, throw, with_outputs):
     x0 = scenario.initial_state(params) if x0 is None else x0
     ts = jnp.asarray(scenario.save_times() if ts is None else ts, dtype=x0.dtype)
     n = x0.shape[0]
-    z0 = controller.init(x0, params)
-
-    def field(t, y, args):
-        x, z = y[:n], y[n:]
-        u, dz = controller(t, x, z, args)
-        return jnp.concatenate([model.vector_field(t, x, u, args), dz])
+    system = ClosedLoop(model, controller, n)
+    field = system.field
 
     sol = dfx.diffeqsolve(
         dfx.ODETerm(field), solver, t0=ts[0], t1=ts[-1], dt0=dt0,
-        y0=jnp.concatenate([x0, z0]), args=params, saveat=dfx.SaveAt(ts=ts),
+        y0=system.initial(x0, params), args=params, saveat=dfx.SaveAt(ts=ts),
         stepsize_controller=stepsize_controller, max_steps=max_steps, adjoint=adjoint,
         throw=throw)
     xs, zs = sol.ys[:, :n], sol.ys[:, n:]
