@@ -37,7 +37,7 @@ import numpy as np
 from .controllers import PathFollower, Sampled, SteerWithSpeedControl
 from .model import OUTPUT_UNITS, TractorSemitrailer
 from .params import ParameterError, TruckParams
-from .scenarios import Scenario
+from .scenarios import Scenario, ramp_steer
 from .simulate import PATH_OUTPUT_UNITS, ClosedLoop, path_outputs, simulate
 from .state import state_units
 
@@ -87,6 +87,20 @@ class Sensitivities(eqx.Module):
     def peak(self, normalised: bool = True) -> jax.Array:
         """`(P, m)` the peak over time of |sensitivity|."""
         return jnp.max(jnp.abs(self.normalised if normalised else self.raw), axis=1)
+
+    def arrays(self, prefix: str = "") -> dict[str, np.ndarray]:
+        """Named NumPy arrays (the `jaxtruck sensitivity` npz layout): `t` `(T,)`, `wrt` `(P,)`,
+        `values` `(P,)`, and for every signal `<name>` `(T,)` its nominal value,
+        `d_<name>` `(P, T)` the raw and `n_<name>` `(P, T)` the normalised sensitivity. Every
+        key after `t` gets `prefix` (to keep several studies in one file)."""
+        raw, nrm, sig = (np.asarray(a) for a in (self.raw, self.normalised, self.signals))
+        out = {"t": np.asarray(self.t), f"{prefix}wrt": np.array(self.wrt),
+               f"{prefix}values": np.asarray(self.values)}
+        for j, name in enumerate(self.names):
+            out[f"{prefix}{name}"] = sig[:, j]
+            out[f"{prefix}d_{name}"] = raw[:, :, j]
+            out[f"{prefix}n_{name}"] = nrm[:, :, j]
+        return out
 
 
 # ------------------------------------------------------------------ parametrisation
@@ -318,3 +332,49 @@ def importance(sens: Sensitivities, signals: Sequence[str] | None = None) -> Imp
             raise ValueError(f"importance: unknown signal {s!r}; known: {', '.join(sens.names)}")
     idx = np.array([sens.names.index(s) for s in signals])
     return Importance(peak=sens.peak()[:, idx], wrt=sens.wrt, signals=signals)
+
+
+# ------------------------------------------------------------------ speed / steering sweep
+class Sweep(eqx.Module):
+    """`peak` `(len(speeds), len(steer), len(signals))`: the peak of |p d signal / d p| on
+    `ramp-steer` at each speed [km/h] and final steering angle [deg], for the parameter
+    `parameter`; `lift_off` where a wheel of the nominal run lifted off (the model is
+    non-smooth there and the vehicle near rollover)."""
+
+    speeds_kmh: jax.Array
+    steer_deg: jax.Array
+    peak: jax.Array
+    lift_off: jax.Array
+    parameter: str = eqx.field(static=True)
+    signals: tuple[str, ...] = eqx.field(static=True)
+
+    def ratio(self, num: str = "x_t", den: str = "y_t") -> jax.Array:
+        """peak(num) / peak(den) over the grid."""
+        return (self.peak[..., self.signals.index(num)]
+                / self.peak[..., self.signals.index(den)])
+
+
+def speed_steer_sweep(params: TruckParams, speeds_kmh: Sequence[float],
+                      steer_deg: Sequence[float], parameter: str = "axles.trailer.C_alpha",
+                      signals: Sequence[str] = ("x_t", "y_t", "x_s", "y_s"), *,
+                      model=None, **solve) -> Sweep:
+    """The paper's remark (its section V-A) that x_t is more sensitive than y_t to the trailer
+    cornering stiffness at 50 km/h, and the opposite at lower speed and larger steering, as a
+    grid: `ramp-steer` (5 s ramp to the final steering angle) at every speed and final angle.
+    One compiled sensitivity solve, reused for every grid point (same shapes)."""
+    model = TractorSemitrailer() if model is None else model
+    signals = tuple(signals)
+    peaks, lifted = [], []
+    for v in speeds_kmh:
+        row_p, row_l = [], []
+        for d in steer_deg:
+            sc = ramp_steer(speed_kmh=float(v), delta_final_deg=float(d))
+            sens = sensitivities(sc, params, (parameter,), model=model, **solve)
+            row_p.append(jnp.stack([sens.peak()[0, sens.names.index(s)] for s in signals]))
+            traj = simulate(model, sc, params, throw=False)
+            row_l.append(jnp.any(traj.outputs.lift_off > 0) | ~traj.success)
+        peaks.append(jnp.stack(row_p))
+        lifted.append(jnp.stack(row_l))
+    return Sweep(speeds_kmh=jnp.asarray(speeds_kmh, float), steer_deg=jnp.asarray(steer_deg, float),
+                 peak=jnp.stack(peaks), lift_off=jnp.stack(lifted), parameter=parameter,
+                 signals=signals)
