@@ -20,6 +20,7 @@ ALLOWED = {
     "controllers": {"state", "paths"},
     "scenarios": {"controllers", "state", "paths"},
     "simulate": {"model", "params", "scenarios", "state", "controllers", "paths", "kinematics"},
+    "sensitivity": {"controllers", "model", "params", "scenarios", "simulate", "state"},
     "io": {"params"},
     "plotting": set(),
 }

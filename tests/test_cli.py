@@ -85,3 +85,28 @@ def test_columns_without_outputs():
                      outputs=False)
     cols = jt.trajectory_columns(tr, p)
     assert set(cols) == {"t", *jt.STATE_NAMES, *jt.INPUT_NAMES}
+
+
+def test_sensitivity_writes_arrays_by_name_and_the_paper_figure(tmp_path):
+    out, figs = tmp_path / "sens.npz", tmp_path / "figs"
+    r = _run("sensitivity", "--scenario", "ramp-steer", "--wrt", "trailer.m,trailer.h",
+             "--out", str(out), "--plot", str(figs))
+    assert r.returncode == 0, r.stderr
+    assert (figs / "fig4_angles_mass_height.png").stat().st_size > 10_000
+    with np.load(out) as f:
+        assert [str(w) for w in f["wrt"]] == ["trailer.m", "trailer.h"]
+        assert f["values"].tolist() == [32000.0, 1.95]
+        for name in (*jt.STATE_NAMES, "LTR_t", "LTR_s"):
+            assert f[name].shape == (501,) and f[f"n_{name}"].shape == (2, 501), name
+        # normalised = value x raw, by name
+        np.testing.assert_allclose(f["n_roll_s"], f["values"][:, None] * f["d_roll_s"])
+        meta = json.loads(str(f["metadata"]))
+    assert meta["loop"] == "open" and meta["parameter_units"]["trailer.h"] == "m"
+    assert meta["units"]["roll_s"] == "rad"
+
+
+def test_sensitivity_rejects_closed_loop_without_path_and_bad_names(tmp_path):
+    r = _run("sensitivity", "--scenario", "ramp-steer", "--closed-loop")
+    assert r.returncode == 2 and "path scenario" in r.stderr
+    r = _run("sensitivity", "--wrt", "trailer.mass")
+    assert r.returncode == 2 and "trailer.mass" in r.stderr
