@@ -70,4 +70,4 @@ from .tyres import AbstractTyreModel as AbstractTyreModel, LinearTyre as LinearT
 try:
     __version__ = importlib.metadata.version("jaxtruck")
 except importlib.metadata.PackageNotFoundError:  # running from a source tree
-    __version__ = "0.1.0+local"
+    __version__ = "0.2.0+local"
