@@ -224,14 +224,17 @@ def main(argv=None) -> int:
         p.add_argument("--set", nargs="+", metavar="NAME=VALUE", default=[],
                        help="override parameters by dotted name, SI units (trailer.m=35000)")
 
+    def add_solver(p, rtol, atol):
+        p.add_argument("--rtol", type=float, default=rtol)
+        p.add_argument("--atol", type=float, default=atol)
+        p.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+
     sp = sub.add_parser("simulate", help="simulate a scenario and write an npz / plot")
     sp.add_argument("--scenario", default="ramp-steer", choices=sorted(SCENARIOS))
     add_params(sp)
     sp.add_argument("--out", metavar="RUN.npz", help="write t, states, inputs, outputs by name")
     sp.add_argument("--plot", metavar="RUN.png", help="draw the main time series")
-    sp.add_argument("--rtol", type=float, default=1e-6)
-    sp.add_argument("--atol", type=float, default=1e-8)
-    sp.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    add_solver(sp, 1e-6, 1e-8)
     sp.set_defaults(func=_cmd_simulate)
 
     ss = sub.add_parser("sensitivity", help="forward sensitivities p dx/dp of a scenario")
@@ -251,9 +254,7 @@ def main(argv=None) -> int:
                     help="also the x_t/y_t sensitivity ratio to C_alpha,s over speed and steering")
     ss.add_argument("--out", metavar="SENS.npz", help="write the arrays by name")
     ss.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
-    ss.add_argument("--rtol", type=float, default=1e-8)
-    ss.add_argument("--atol", type=float, default=1e-10)
-    ss.add_argument("--float32", action="store_true", help="run in float32 (default float64)")
+    add_solver(ss, 1e-8, 1e-10)
     ss.set_defaults(func=_cmd_sensitivity)
 
     pp = sub.add_parser("params", help="print the (nominal or given) parameters as TOML")
