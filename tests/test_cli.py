@@ -110,3 +110,18 @@ def test_sensitivity_rejects_closed_loop_without_path_and_bad_names(tmp_path):
     assert r.returncode == 2 and "path scenario" in r.stderr
     r = _run("sensitivity", "--wrt", "trailer.mass")
     assert r.returncode == 2 and "trailer.mass" in r.stderr
+
+
+def test_sensitivity_runs_in_float32(tmp_path):
+    from jaxtruck.sensitivity import sensitivities
+
+    out = tmp_path / "f32.npz"
+    r = _run("sensitivity", "--float32", "--wrt", "trailer.h", "--rtol", "1e-5", "--atol",
+             "1e-6", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    ref = sensitivities(jt.ramp_steer(), jt.TruckParams.nominal(), ("trailer.h",))
+    with np.load(out) as f:
+        assert f["n_roll_s"].dtype == np.float32
+        expect = np.asarray(ref.series("roll_s", "trailer.h"))
+        # float32 against float64: within 1e-3 of the peak (measured: 2e-5)
+        assert np.abs(f["n_roll_s"][0] - expect).max() < 1e-3 * np.abs(expect).max()
