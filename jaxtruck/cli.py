@@ -21,11 +21,9 @@ def _cmd_params(args):
 
 
 def _cmd_simulate(args):
-    import diffrax
     import jax
     import numpy as np
 
-    from . import __version__
     from .io import params_to_toml, save_figure, save_npz
     from .model import OUTPUT_UNITS, TractorSemitrailer, output_names
     from .scenarios import get_scenario
@@ -48,8 +46,7 @@ def _cmd_simulate(args):
                    "num_rejected_steps": int(traj.num_rejected_steps),
                    "result": "successful" if ok else str(traj.result)},
         "dtype": "float32" if args.float32 else "float64",
-        "versions": {"jaxtruck": __version__, "jax": jax.__version__,
-                     "diffrax": diffrax.__version__},
+        "versions": _versions(),
         "params_toml": params_to_toml(params),
         "state_names": list(traj.state_names), "input_names": list(INPUT_NAMES),
         "units": {**dict(zip(traj.state_names, state_units(params.axles))),

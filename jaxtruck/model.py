@@ -302,6 +302,15 @@ class TractorSemitrailer(eqx.Module):
         return jnp.concatenate([jnp.stack(a), ev.pos_dot, jnp.stack(r, -1).reshape(6),
                                 x[SL_RATES], ev.alpha_dot])
 
+    def implicit_form(self, x, u, params: TruckParams):
+        """(M, f) of the paper's implicit form M x' = f (`model.md` 2.10), n x n and n, from
+        one evaluation of the model."""
+        ev = self._evaluate(x, u, params)
+        M_u, f_u = self._assemble(ev, x.dtype)
+        f = jnp.concatenate([f_u[:2], ev.pos_dot, f_u[2:], x[SL_RATES],
+                             ev.slip_mass * ev.alpha_dot])
+        return self._full_mass(M_u, ev, x), f
+
     def mass_matrix(self, x, u, params: TruckParams):
         """M of the paper's implicit form (`model.md` 2.10), n x n. It depends on the steering
         input too, through the wheel speeds sigma / v_x,n of the steered tyres."""
@@ -318,11 +327,7 @@ class TractorSemitrailer(eqx.Module):
         """The paper's implicit residual F(x, x', u, p, t) = M x' - f(x, u, p, t)
         (`model.md` 2.10; M depends on x, p and the steering, see `mass_matrix`): zero exactly
         when x' is the vector field."""
-        ev = self._evaluate(x, u, params)
-        M_u, f_u = self._assemble(ev, x.dtype)
-        M = self._full_mass(M_u, ev, x)
-        f = jnp.concatenate([f_u[:2], ev.pos_dot, f_u[2:], x[SL_RATES],
-                             ev.slip_mass * ev.alpha_dot])
+        M, f = self.implicit_form(x, u, params)
         return M @ xdot - f
 
     def outputs(self, x, u, params: TruckParams) -> Outputs:

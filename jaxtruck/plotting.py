@@ -227,7 +227,7 @@ def plot_sweep(speeds_kmh, steer_deg, ratio, lift_off, title: str = ""):
         if np.nanmin(r) < 0 < np.nanmax(r):
             ax.contour(steer_deg, speeds_kmh, r, levels=[0.0], colors="k")
         lo = np.asarray(lift_off, bool)
-        ax.scatter(*np.meshgrid(steer_deg, speeds_kmh)[::1], s=np.where(lo, 18, 0), marker="x",
+        ax.scatter(*np.meshgrid(steer_deg, speeds_kmh), s=np.where(lo, 18, 0), marker="x",
                    color="k", label="wheel lift-off in the nominal run")
         fig.colorbar(im, ax=ax, label="log2 (x_t / y_t sensitivity)")
         ax.set(xlabel="final steering angle delta_f [deg]", ylabel="speed [km/h]",

@@ -16,7 +16,7 @@ ranking of parameters.
 - `method="central"`: central differences of 2 P perturbed solves (one batch), step `rel_step`
   relative to each value (absolute where the value is zero), for checks.
 
-`open_loop=True` studies the vehicle with its inputs fixed; `open_loop=False` (closed loop)
+`open_loop=True` studies the vehicle with its steering fixed; `open_loop=False` (closed loop)
 lets the scenario's controllers react to the parameter change (pure pursuit and PI slip control
 on the path scenarios). What "open loop" means per scenario is in `sensitivities`.
 
@@ -166,20 +166,35 @@ def signal_names(model, scenario: Scenario, params: TruckParams):
 
 
 # ------------------------------------------------------------------ the three methods
-@eqx.filter_jit
-def _jacfwd(model, scenario, controller, params, wrt, solve):
-    theta0, params_of = _parametrise(params, wrt)
-    n = scenario.initial_state(params).shape[0]
-    system = ClosedLoop(model, controller, n)
-    sig = _signals(system, scenario)
+def _scale(theta0):
+    """|p_i|, or 1 where p_i = 0: the size of each parameter's step or direction."""
+    return jnp.where(theta0 == 0, 1.0, jnp.abs(theta0))
 
+
+def _setup(model, scenario, controller, params, wrt):
+    """(theta0, params_of, the composed system, its signal function)."""
+    theta0, params_of = _parametrise(params, wrt)
+    system = ClosedLoop(model, controller, scenario.initial_state(params).shape[0])
+    return theta0, params_of, system, _signals(system, scenario)
+
+
+def _runner(model, scenario, controller, params_of, sig, solve, **kw):
+    """theta -> the `(T, m)` signals of one solve with the parameters `params_of(theta)`."""
     def run(theta):
         p = params_of(theta)
-        traj = simulate(model, scenario, p, controller=controller, adjoint=dfx.ForwardMode(),
-                        outputs=False, validate=False, **solve)
+        traj = simulate(model, scenario, p, controller=controller, outputs=False,
+                        validate=False, **solve, **kw)
         y = jnp.concatenate([traj.x, traj.z], axis=1)
         return jax.vmap(lambda t, y_: sig(t, y_, p))(traj.t, y)
 
+    return run
+
+
+@eqx.filter_jit
+def _jacfwd(model, scenario, controller, params, wrt, solve):
+    theta0, params_of, _, sig = _setup(model, scenario, controller, params, wrt)
+    run = _runner(model, scenario, controller, params_of, sig, solve,
+                  adjoint=dfx.ForwardMode())
     # jacfwd, keeping the primal: one solve, its tangents batched over the parameters
     eye = jnp.eye(theta0.shape[0], dtype=theta0.dtype)
     signals, raw = jax.vmap(lambda v: jax.jvp(run, (theta0,), (v,)), out_axes=(None, 0))(eye)
@@ -188,22 +203,11 @@ def _jacfwd(model, scenario, controller, params, wrt, solve):
 
 @eqx.filter_jit
 def _central(model, scenario, controller, params, wrt, solve, rel_step):
-    theta0, params_of = _parametrise(params, wrt)
-    n = scenario.initial_state(params).shape[0]
-    sig = _signals(ClosedLoop(model, controller, n), scenario)
-    h = rel_step * jnp.where(theta0 == 0, 1.0, jnp.abs(theta0))
-    eye = jnp.eye(theta0.shape[0], dtype=theta0.dtype)
-    thetas = jnp.concatenate([theta0 + eye * h[:, None], theta0 - eye * h[:, None],
-                              theta0[None]])
-
-    def run(theta):
-        p = params_of(theta)
-        traj = simulate(model, scenario, p, controller=controller, outputs=False,
-                        validate=False, **solve)
-        y = jnp.concatenate([traj.x, traj.z], axis=1)
-        return jax.vmap(lambda t, y_: sig(t, y_, p))(traj.t, y)
-
-    out = jax.vmap(run)(thetas)
+    theta0, params_of, _, sig = _setup(model, scenario, controller, params, wrt)
+    run = _runner(model, scenario, controller, params_of, sig, solve)
+    h = rel_step * _scale(theta0)
+    step = jnp.diag(h)
+    out = jax.vmap(run)(jnp.concatenate([theta0 + step, theta0 - step, theta0[None]]))
     P = theta0.shape[0]
     raw = (out[:P] - out[P:2 * P]) / (2 * h[:, None, None])
     return out[-1], raw, theta0
@@ -211,11 +215,8 @@ def _central(model, scenario, controller, params, wrt, solve, rel_step):
 
 @eqx.filter_jit
 def _ode(model, scenario, controller, params, wrt, ode_solve):
-    theta0, params_of = _parametrise(params, wrt)
-    x0 = scenario.initial_state(params)
-    system = ClosedLoop(model, controller, x0.shape[0])
-    sig = _signals(system, scenario)
-    scale = jnp.where(theta0 == 0, 1.0, jnp.abs(theta0))
+    theta0, params_of, system, sig = _setup(model, scenario, controller, params, wrt)
+    scale = _scale(theta0)
     dirs = jnp.diag(scale)  # direction i: parameter i changed by |p_i|
     y0_of = lambda theta: system.initial(scenario.initial_state(params_of(theta)),
                                          params_of(theta))
@@ -223,11 +224,12 @@ def _ode(model, scenario, controller, params, wrt, ode_solve):
 
     def field(t, Y, args):
         y, S = Y
-        ydot = system.field(t, y, params)
+        M, f = system.implicit_form(t, y, params)
+        lu = jax.scipy.linalg.lu_factor(M)  # M = dF/dy', factored once for y' and every s'
+        ydot = jax.scipy.linalg.lu_solve(lu, f)
         F = lambda y_, th: system.residual(t, y_, ydot, params_of(th))
         dF = jax.vmap(lambda s, d: jax.jvp(F, (y, theta0), (s, d))[1])(S, dirs)  # (P, N)
-        M = system.mass_matrix(t, y, params)
-        return ydot, -jnp.linalg.solve(M, dF.T).T
+        return ydot, -jax.scipy.linalg.lu_solve(lu, dF.T).T
 
     ts = jnp.asarray(scenario.save_times(), y0.dtype)
     rtol, atol, solver, max_steps = ode_solve
@@ -354,27 +356,47 @@ class Sweep(eqx.Module):
                 / self.peak[..., self.signals.index(den)])
 
 
+@eqx.filter_jit
+def _sweep(model, template, params, parameter, idx, solve, v, d):
+    """Peak |p d signal/dp| (signals `idx`) and the lift-off flag of ramp-steer runs at the
+    speeds `v` [m/s] and final steering angles `d` [rad], vmapped over the grid points."""
+    def point(v, d):
+        sc = eqx.tree_at(lambda s: (s.speed, s.controller.steer.value, s.controller.target.value),
+                         template, (v, d, v))
+        _, raw, theta0 = _jacfwd(model, sc, sc.controller, params, (parameter,), solve)
+        peak = jnp.max(jnp.abs(theta0[0] * raw[0][:, np.array(idx)]), axis=0)
+        traj = simulate(model, sc, params, validate=False, **solve)
+        return peak, jnp.any(traj.outputs.lift_off > 0) | ~traj.success
+
+    return jax.vmap(point)(v, d)
+
+
 def speed_steer_sweep(params: TruckParams, speeds_kmh: Sequence[float],
                       steer_deg: Sequence[float], parameter: str = "axles.trailer.C_alpha",
                       signals: Sequence[str] = ("x_t", "y_t", "x_s", "y_s"), *,
-                      model=None, **solve) -> Sweep:
+                      model=None, solver: dfx.AbstractSolver | None = None, rtol: float = 1e-8,
+                      atol: float = 1e-10, max_steps: int = 16_384) -> Sweep:
     """The paper's remark (its section V-A) that x_t is more sensitive than y_t to the trailer
     cornering stiffness at 50 km/h, and the opposite at lower speed and larger steering, as a
-    grid: `ramp-steer` (5 s ramp to the final steering angle) at every speed and final angle.
-    One compiled sensitivity solve, reused for every grid point (same shapes)."""
+    grid: `ramp-steer` (5 s ramp to the final steering angle) at every speed and final angle,
+    all grid points as one vmapped batch (jacfwd as in `sensitivities`, and a nominal solve
+    for the lift-off flag). A grid point whose solve fails is flagged in `lift_off` and leaves
+    the others unchanged."""
+    params.validate()
     model = TractorSemitrailer() if model is None else model
+    solve = dict(solver=dfx.Tsit5() if solver is None else solver, rtol=rtol, atol=atol,
+                 max_steps=max_steps, throw=False)
+    names, _ = signal_names(model, ramp_steer(), params)
     signals = tuple(signals)
-    peaks, lifted = [], []
-    for v in speeds_kmh:
-        row_p, row_l = [], []
-        for d in steer_deg:
-            sc = ramp_steer(speed_kmh=float(v), delta_final_deg=float(d))
-            sens = sensitivities(sc, params, (parameter,), model=model, **solve)
-            row_p.append(jnp.stack([sens.peak()[0, sens.names.index(s)] for s in signals]))
-            traj = simulate(model, sc, params, throw=False)
-            row_l.append(jnp.any(traj.outputs.lift_off > 0) | ~traj.success)
-        peaks.append(jnp.stack(row_p))
-        lifted.append(jnp.stack(row_l))
+    idx = tuple(names.index(s) for s in signals)  # static
+    _parametrise(params, (parameter,))  # name errors before any solve
+    template = ramp_steer()
+    v, d = np.meshgrid(np.asarray(speeds_kmh, float) / 3.6,
+                       np.radians(np.asarray(steer_deg, float)), indexing="ij")
+
+    peak, lifted = _sweep(model, template, params, parameter, idx, solve,
+                          jnp.asarray(v.ravel()), jnp.asarray(d.ravel()))
+    shape = v.shape
     return Sweep(speeds_kmh=jnp.asarray(speeds_kmh, float), steer_deg=jnp.asarray(steer_deg, float),
-                 peak=jnp.stack(peaks), lift_off=jnp.stack(lifted), parameter=parameter,
-                 signals=signals)
+                 peak=peak.reshape(*shape, len(signals)), lift_off=lifted.reshape(shape),
+                 parameter=parameter, signals=signals)

@@ -91,7 +91,7 @@ class Trajectory(eqx.Module):
 class ClosedLoop(eqx.Module):
     """The composed system of `model` and `controller`: the state y = (x, z) of the vehicle's
     flat state x (n entries) and the controller state z. `simulate` integrates `field`; the
-    sensitivity equations use `residual` and `mass_matrix`, the paper's implicit form
+    sensitivity equations use `implicit_form` and `residual`, the paper's implicit form
     F(y, y') = (M(x, u) x' - f(x, u), z' - g(t, x, z)) with u = u(t, x, z)."""
 
     model: TractorSemitrailer
@@ -112,20 +112,21 @@ class ClosedLoop(eqx.Module):
         u, dz = self.controller(t, x, z, params)
         return jnp.concatenate([self.model.vector_field(t, x, u, params), dz])
 
-    def residual(self, t, y, ydot, params) -> jax.Array:
-        """F(t, y, y', p): zero exactly when y' = `field(t, y, p)`."""
+    def implicit_form(self, t, y, params) -> tuple[jax.Array, jax.Array]:
+        """(M, f) with M y' = f: the model's implicit form, and z' = g(t, x, z) (identity rows)
+        for the controller states; M = dF/dy'."""
         x, z = y[:self.n], y[self.n:]
         u, dz = self.controller(t, x, z, params)
-        return jnp.concatenate([self.model.residual(t, x, ydot[:self.n], u, params),
-                                ydot[self.n:] - dz])
+        M, f = self.model.implicit_form(x, u, params)
+        nz = z.shape[0]
+        M = jnp.block([[M, jnp.zeros((self.n, nz), y.dtype)],
+                       [jnp.zeros((nz, self.n), y.dtype), jnp.eye(nz, dtype=y.dtype)]])
+        return M, jnp.concatenate([f, dz])
 
-    def mass_matrix(self, t, y, params) -> jax.Array:
-        """dF/dy': the model's mass matrix, and the identity for the controller states."""
-        u = self.inputs(t, y, params)
-        nz = y.shape[0] - self.n
-        M = self.model.mass_matrix(y[:self.n], u, params)
-        return jnp.block([[M, jnp.zeros((self.n, nz), y.dtype)],
-                          [jnp.zeros((nz, self.n), y.dtype), jnp.eye(nz, dtype=y.dtype)]])
+    def residual(self, t, y, ydot, params) -> jax.Array:
+        """F(t, y, y', p) = M y' - f: zero exactly when y' = `field(t, y, p)`."""
+        M, f = self.implicit_form(t, y, params)
+        return M @ ydot - f
 
 
 @eqx.filter_jit

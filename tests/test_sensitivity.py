@@ -22,6 +22,7 @@ from jaxtruck.sensitivity import (
     importance,
     open_loop_driver,
     sensitivities,
+    speed_steer_sweep,
 )
 
 
@@ -163,3 +164,15 @@ def test_bad_requests_name_the_problem():
         sensitivities(sc, p, ("trailer.m",), method="adjoint")
     with pytest.raises(ValueError, match="unknown signal"):
         importance(sensitivities(sc, p, ("trailer.m",)), ["lateral_t"])
+
+
+def test_sweep_grid_points_match_single_studies():
+    p = TruckParams.nominal()
+    sw = speed_steer_sweep(p, [30.0, 60.0], [5.0])
+    for i, v in enumerate((30.0, 60.0)):
+        s = sensitivities(ramp_steer(speed_kmh=v, delta_final_deg=5.0), p,
+                          ("axles.trailer.C_alpha",))
+        for k, sig in enumerate(sw.signals):
+            np.testing.assert_allclose(float(sw.peak[i, 0, k]),
+                                       float(s.peak()[0, s.names.index(sig)]), rtol=1e-9)
+    assert not bool(np.asarray(sw.lift_off).any())  # 5 degrees: no wheel lifts off
