@@ -1,4 +1,4 @@
-"""Command line: `jaxtruck simulate`, `jaxtruck sensitivity` and `jaxtruck params`."""
+"""Command line: `jaxtruck simulate`, `sensitivity`, `predict` and `params`."""
 
 import argparse
 import sys
@@ -203,6 +203,199 @@ def _cmd_sensitivity(args):
     return 0
 
 
+def _floats(text, what):
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"jaxtruck: error: {what} must be comma-separated numbers, got "
+                         f"{text!r}") from None
+
+
+def prediction_arrays(pred, prefix: str, states) -> dict:
+    """The npz arrays of one `Prediction` (see `jaxtruck predict --help` for the layout)."""
+    import numpy as np
+
+    out = {f"{prefix}values": pred.values, f"{prefix}status": pred.status}
+    for name in states:
+        i = pred.state_names.index(name)
+        out[f"{prefix}{name}"] = pred.x[..., i]
+        out[f"{prefix}min_{name}"] = pred.lower[..., i]
+        out[f"{prefix}max_{name}"] = pred.upper[..., i]
+        out[f"{prefix}q_{name}"] = np.moveaxis(pred.q[..., i], 0, 0)
+    return out
+
+
+def _cmd_predict(args):
+    from pathlib import Path
+
+    import numpy as np
+
+    from .distributions import Uniform
+    from .ensemble import STATUS, make_protocol, predict
+    from .io import params_to_toml, save_figure, save_npz
+    from .plotting import _eps_key
+    from .scenarios import get_scenario
+
+    params = _params(args)
+    scenario = get_scenario(args.scenario)
+    eps_list = _floats(args.eps, "--eps")
+    quantiles = _floats(args.quantiles, "--quantiles")
+    wrt = tuple(w.strip() for w in args.wrt.split(",") if w.strip())
+    if not eps_list or any(not 0 < e < 1 for e in eps_list):
+        print(f"jaxtruck: error: --eps values must lie in (0, 1) (fractions), got {args.eps}",
+              file=sys.stderr)
+        return 2
+    if args.samples < 1:
+        print("jaxtruck: error: --samples must be >= 1", file=sys.stderr)
+        return 2
+    if any(not 0 <= q <= 1 for q in quantiles):
+        print("jaxtruck: error: --quantiles must lie in [0, 1]", file=sys.stderr)
+        return 2
+    solve = dict(rtol=args.rtol, atol=args.atol)
+    timings = {}
+    t_start = time.perf_counter()
+    try:
+        protocol = make_protocol(scenario, params, reinit=args.reinit, horizon=args.horizon,
+                                 dt=args.dt, **solve)
+    except ValueError as e:
+        print(f"jaxtruck: error: {e}", file=sys.stderr)
+        return 2
+    timings["nominal run"] = round(time.perf_counter() - t_start, 3)
+    names = protocol.state_names
+    states = names if args.states == "all" else tuple(s.strip() for s in args.states.split(","))
+    unknown = [s for s in states if s not in names]
+    if unknown:
+        print(f"jaxtruck: error: unknown --states {unknown}; known: {', '.join(names)}",
+              file=sys.stderr)
+        return 2
+    W, T = protocol.ts.shape
+    print(f"{scenario.name}: {W} windows of {args.horizon:g} s every {args.reinit:g} s, "
+          f"{args.samples} samples per eps, {W * (args.samples + 1)} rollouts per eps")
+    arrays = {"t0": np.asarray(protocol.t0), "t": np.asarray(protocol.t),
+              "eps": np.asarray(eps_list), "wrt": np.array(wrt),
+              "quantiles": np.asarray(quantiles), "run_t": np.asarray(protocol.run.t)}
+    for i, name in enumerate(names):
+        arrays[f"run_{name}"] = np.asarray(protocol.run.x[:, i])
+    if scenario.path is not None:
+        arrays["path_x"], arrays["path_y"] = (np.asarray(scenario.path.x),
+                                              np.asarray(scenario.path.y))
+    summary = {}
+    for eps in eps_list:
+        dist = Uniform.relative(params, wrt, eps)
+        t0 = time.perf_counter()
+        pred = predict(protocol, dist, n=args.samples, seed=args.seed, quantiles=quantiles,
+                       chunk_size=args.chunk_size, progress=args.progress, **solve)
+        timings[f"eps {eps:g}"] = round(time.perf_counter() - t0, 3)
+        if "nominal_x_s" not in arrays:
+            for i, name in enumerate(names):
+                arrays[f"nominal_{name}"] = pred.nominal[..., i]
+        arrays.update(prediction_arrays(pred, _eps_key(eps), states))
+        roll = np.degrees(np.nanmax(np.abs(pred.state("roll_s")), axis=2))  # (W, N)
+        failed = {STATUS[c]: int((pred.status == c).sum()) for c in np.unique(pred.status)
+                  if c}
+        summary[f"{eps:g}"] = {
+            "peak_trailer_roll_deg_max": float(np.nanmax(roll)),
+            "samples_over_4_deg": int(np.sum(np.nanmax(roll, axis=0) > 4.0)),
+            "failed": failed}
+        print(f"  eps {100 * eps:g} %: {timings[f'eps {eps:g}']:.2f} s, peak trailer roll "
+              f"{np.nanmax(roll):.2f} deg (nominal "
+              f"{np.degrees(np.abs(pred.nominal[..., names.index('roll_s')]).max()):.2f}), "
+              f"{summary[f'{eps:g}']['samples_over_4_deg']}/{args.samples} samples over 4 deg"
+              + (f", failed: {failed}" if failed else ""))
+    if args.beyond:
+        arrays.update(_beyond(args, protocol, params, wrt, eps_list, timings))
+    meta = {"scenario": scenario.name, "wrt": list(wrt), "eps": eps_list,
+            "samples": args.samples, "seed": args.seed, "reinit_s": args.reinit,
+            "horizon_s": args.horizon, "dt_s": args.dt, "quantiles": quantiles,
+            "states": list(states), "state_names": list(names),
+            "distribution": "independent U(mu - eps |mu|, mu + eps |mu|) per wrt parameter",
+            "layout": "t0 (W,) window starts [s]; t (T,) time in a window [s]; eps (E,); wrt "
+                      "(P,); run_t, run_<state>: the nominal closed-loop run; nominal_<state> "
+                      "(W, T): the nominal model's predictions; per eps, prefix eps<eps>_ "
+                      "(e.g. eps0.05_): values (N, P), status (W, N) (0 ok), <state> (W, N, T) "
+                      "the samples (NaN where failed), min_<state>, max_<state> (W, T), "
+                      "q_<state> (Q, W, T) at `quantiles`; beyond_* with --beyond",
+            "status_codes": list(STATUS), "summary": summary,
+            "solver": {"name": "Tsit5", "rtol": args.rtol, "atol": args.atol},
+            "dtype": "float32" if args.float32 else "float64",
+            "timings_s": timings, "versions": _versions(), "params_toml": params_to_toml(params)}
+    if args.out:
+        save_npz(args.out, arrays, meta)
+        print(f"wrote {args.out}")
+    if args.plot:
+        from .plotting import plot_prediction, plot_propagation
+
+        out = Path(args.plot)
+        out.mkdir(parents=True, exist_ok=True)
+        figs = {}
+        if {"x_s", "y_s", "roll_s"} <= set(states):
+            tag = {"increasing-curve": "fig5_ic", "overtake": "fig6_ot"}.get(scenario.name,
+                                                                               scenario.name)
+            figs[f"{tag}_predictions"] = plot_prediction(
+                arrays, title=f"{scenario.name}: disturbance-model predictions",
+                zoom=scenario.name == "increasing-curve")
+        if args.beyond:
+            figs[f"{scenario.name}_propagation"] = plot_propagation(
+                arrays, title=f"{scenario.name}, window at {float(arrays['beyond_t0']):g} s: "
+                              f"sampling vs propagation vs worst case")
+        for name, fig in figs.items():
+            save_figure(fig, out / f"{name}.png")
+        print(f"wrote {len(figs)} figures to {out}/")
+    return 0
+
+
+def _beyond(args, protocol, params, wrt, eps_list, timings):
+    """Monte Carlo, linearised and sigma-point propagation and the worst-case search, on the
+    window with the largest nominal peak trailer roll."""
+    import jax
+    import numpy as np
+
+    from .distributions import Uniform
+    from .plotting import _eps_key
+    from .propagation import PeakRoll, linearised, monte_carlo, unscented, worst_case
+
+    i = protocol.state_names.index("roll_s")
+    nominal = np.asarray(jax.vmap(lambda w: protocol.simulate_window(protocol.params, w).x)(
+        np.arange(protocol.t0.shape[0])))
+    w = int(np.argmax(np.abs(nominal[..., i]).max(axis=1)))
+    out = {"beyond_window": np.asarray(w), "beyond_t0": np.asarray(protocol.t0[w])}
+    risk = PeakRoll()
+    print(f"beyond sampling, window {w} (t0 = {float(protocol.t0[w]):g} s), risk: peak "
+          f"|trailer roll| [deg]")
+    for eps in eps_list:
+        dist = Uniform.relative(params, wrt, eps)
+        p = "beyond_" + _eps_key(eps)
+        t0 = time.perf_counter()
+        mc = monte_carlo(protocol, dist, risk, n=args.mc_samples, seed=args.seed,
+                         windows=[w], rtol=args.rtol, atol=args.atol)
+        t1 = time.perf_counter()
+        lin = linearised(protocol, dist, risk, windows=[w], rtol=args.rtol, atol=args.atol)
+        ut = unscented(protocol, dist, risk, windows=[w], rtol=args.rtol, atol=args.atol)
+        t2 = time.perf_counter()
+        # random starts from a key independent of the Monte Carlo's
+        wc = worst_case(protocol, dist, risk, windows=[w], seed=args.seed + 10_000,
+                        rtol=args.rtol, atol=args.atol)
+        t3 = time.perf_counter()
+        timings[f"beyond eps {eps:g}"] = {"monte_carlo": round(t1 - t0, 3),
+                                          "linearised+unscented": round(t2 - t1, 3),
+                                          "worst_case": round(t3 - t2, 3)}
+        out.update({p + "mc_risk": mc.risk_samples[0], p + "lin_mean": lin.risk_mean[0],
+                    p + "lin_std": lin.risk_std[0], p + "ut_mean": ut.risk_mean[0],
+                    p + "ut_std": ut.risk_std[0], p + "worst_risk": wc.risk[0],
+                    p + "worst_values": wc.values[0]})
+        deg = np.degrees
+        m, s = mc.risk_mean[0], mc.risk_std[0]
+        print(f"  eps {100 * eps:g} %: Monte Carlo ({args.mc_samples}) {deg(m):.3f} +- "
+              f"{deg(s):.3f}; linearised {deg(lin.risk_mean[0]):.3f} +- "
+              f"{deg(lin.risk_std[0]):.3f} ({100 * (lin.risk_mean[0] / m - 1):+.1f} %, "
+              f"{100 * (lin.risk_std[0] / s - 1):+.1f} %); unscented {deg(ut.risk_mean[0]):.3f} "
+              f"+- {deg(ut.risk_std[0]):.3f} ({100 * (ut.risk_mean[0] / m - 1):+.1f} %, "
+              f"{100 * (ut.risk_std[0] / s - 1):+.1f} %); worst of 100 samples "
+              f"{deg(np.nanmax(mc.risk_samples[0, :100])):.3f}, worst case found "
+              f"{deg(wc.risk[0]):.3f}")
+    return out
+
+
 def main(argv=None) -> int:
     import jax
 
@@ -253,6 +446,44 @@ def main(argv=None) -> int:
     ss.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
     add_solver(ss, 1e-8, 1e-10)
     ss.set_defaults(func=_cmd_sensitivity)
+
+    pr = sub.add_parser(
+        "predict", help="the paper's re-initialised horizon predictions of sampled models",
+        description="Run the scenario in closed loop at the nominal parameters and store its "
+                    "inputs; every --reinit seconds restart --samples models drawn from "
+                    "U(mu - eps mu, mu + eps mu) over the --wrt parameters (and the nominal "
+                    "model) from the nominal state and predict --horizon seconds with the stored "
+                    "inputs. npz layout: t0 (W,), t (T,), eps, wrt, run_<state>, "
+                    "nominal_<state> (W, T); per eps prefix eps<eps>_ (eps0.05_...): values "
+                    "(N, P), status (W, N), <state> (W, N, T), min_/max_<state> (W, T), "
+                    "q_<state> (Q, W, T); beyond_* with --beyond.")
+    pr.add_argument("--scenario", default="increasing-curve", choices=sorted(SCENARIOS))
+    add_params(pr)
+    pr.add_argument("--eps", default="0.05,0.10,0.15",
+                    help="relative half-widths of the uniform distributions (fractions)")
+    pr.add_argument("--samples", type=int, default=100, help="sampled models per eps")
+    pr.add_argument("--seed", type=int, default=0, help="random seed (same seed, same arrays)")
+    pr.add_argument("--reinit", type=float, default=1.0, help="time between restarts [s]")
+    pr.add_argument("--horizon", type=float, default=5.0, help="prediction horizon [s]")
+    pr.add_argument("--dt", type=float, default=0.05, help="save step of the predictions [s]")
+    pr.add_argument("--wrt", default=",".join(PAPER_PARAMETERS),
+                    help="comma-separated dotted names of the perturbed parameters (default: "
+                         "the paper's six)")
+    pr.add_argument("--quantiles", default="0.05,0.5,0.95", help="envelope quantiles")
+    pr.add_argument("--states", default="all",
+                    help="comma-separated states to write (default all; the figures need x_s, "
+                         "y_s, roll_s)")
+    pr.add_argument("--beyond", action="store_true",
+                    help="also Monte Carlo (--mc-samples) vs linearised vs sigma-point "
+                         "propagation and the worst-case search of peak trailer roll, on the "
+                         "window with the largest nominal peak")
+    pr.add_argument("--mc-samples", type=int, default=10_000)
+    pr.add_argument("--chunk-size", type=int, default=4096, help="rollouts per compiled batch")
+    pr.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    pr.add_argument("--out", metavar="PRED.npz", help="write the arrays by name")
+    pr.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
+    add_solver(pr, 1e-6, 1e-8)
+    pr.set_defaults(func=_cmd_predict)
 
     pp = sub.add_parser("params", help="print the (nominal or given) parameters as TOML")
     add_params(pp)

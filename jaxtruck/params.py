@@ -266,6 +266,18 @@ class TruckParams(eqx.Module):
             raise ParameterError(f"{name} must have shape {jnp.shape(old)}, got {jnp.shape(new)}")
         return eqx.tree_at(getter, self, new)
 
+    def values(self, names: Sequence[str]) -> jax.Array:
+        """The values of the parameters `names` as one vector (SI units)."""
+        return jnp.stack([jnp.asarray(self.get(n)) for n in names])
+
+    def with_values(self, names: Sequence[str], values) -> "TruckParams":
+        """A copy with `names[i]` set to `values[i]`; traceable, so `jax.vmap` over rows of
+        `values` gives a batch of parameter sets."""
+        p = self
+        for i, name in enumerate(names):
+            p = p.set(name, values[i])
+        return p
+
     def unit_of(self, name: str) -> str:
         """The SI unit of the parameter `name`."""
         return _resolve(self, name)[2].metadata["unit"]
@@ -320,6 +332,23 @@ class TruckParams(eqx.Module):
         host._validate_layout()
         _VALIDATED[id(self)] = self
         return self
+
+    def is_valid(self) -> jax.Array:
+        """The rules of `validate` as a traceable boolean scalar: every value finite and in its
+        range, both inertia tensors positive definite, every static axle load and the kingpin
+        load positive. Under `vmap` it gives one flag per sample (the ensembles use it to set
+        aside, not to run, samples drawn outside the physical range)."""
+        ok = jnp.array(True)
+        for module in (self, self.tractor, self.trailer, self.fifth_wheel, self.axles):
+            for f in _numeric_fields(module):
+                v = jnp.asarray(getattr(module, f.name))
+                rule = {"positive": v > 0, "nonneg": v >= 0}.get(f.metadata["check"], True)
+                ok = ok & jnp.all(jnp.isfinite(v) & rule)
+        for uname in UNIT_NAMES:
+            u = getattr(self, uname)
+            ok = ok & (u.Ixx * u.Izz > u.Ixz ** 2)
+        loads, F_K = self.axle_loads(jnp)
+        return ok & jnp.all(loads > 0) & (F_K > 0)
 
     def _validate_layout(self):
         a = self.axles

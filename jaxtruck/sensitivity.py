@@ -112,15 +112,8 @@ def _parametrise(params: TruckParams, wrt: Sequence[str]):
         raise ParameterError("sensitivities: wrt names no parameter")
     if len(set(wrt)) != len(wrt):
         raise ParameterError(f"sensitivities: wrt names a parameter twice: {wrt}")
-    theta0 = jnp.stack([params.get(n) for n in wrt])  # raises ParameterError on a bad name
-
-    def params_of(theta):
-        p = params
-        for i, name in enumerate(wrt):
-            p = p.set(name, theta[i])
-        return p
-
-    return theta0, params_of
+    theta0 = params.values(wrt)  # raises ParameterError on a bad name
+    return theta0, lambda theta: params.with_values(wrt, theta)
 
 
 # ------------------------------------------------------------------ the driver

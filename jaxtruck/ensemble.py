@@ -1,0 +1,385 @@
+"""Ensembles: `simulate` over a batch of parameter sets (and initial states), and the paper's
+re-initialised horizon predictions (its section V-B, Figs 5 and 6).
+
+- `rollout(model, scenario, params, ...)`: one `simulate` per sample, vmapped, `throw=False`,
+  with a per-sample `status` (0 = ok; `STATUS` says what the others mean). A failed sample's
+  arrays are NaN and never change the others: samples whose parameters are out of range
+  (`TruckParams.is_valid`) are not run at all, and a solver failure (maximum steps, non-finite
+  state) stays in its own lane of the batch. Large batches run in chunks of `chunk_size`
+  (the last padded, so one compiled shape serves all), with an optional progress bar.
+- Sharding: when more than one device is visible (several GPUs, or a CPU started with
+  `XLA_FLAGS=--xla_force_host_platform_device_count=2`, or several hosts after
+  `jax.distributed.initialize()`), every chunk's sample axis is split over all devices with
+  `jax.shard_map`; each device runs its own adaptive solves, with no communication until the
+  results are gathered. Nothing changes for the caller; `devices=` picks or limits them.
+- `Protocol` and `predict`: run the scenario once in closed loop at the nominal parameters,
+  store its inputs, and every `reinit` seconds restart N sampled models (and the nominal one)
+  from the nominal run's state, replaying the stored inputs over `horizon` seconds. The result
+  `Prediction` holds `[window, sample, time, state]` arrays, the nominal prediction, and the
+  envelopes (min, max and quantiles over the successful samples).
+"""
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from .controllers import AbstractController, InputReplay
+from .distributions import AbstractDistribution
+from .model import TractorSemitrailer
+from .params import TruckParams
+from .scenarios import Scenario
+from .simulate import Trajectory, simulate
+
+
+STATUS = ("ok",
+          "parameters out of range (non-finite, or violating TruckParams.validate's rules)",
+          "solver: the maximum number of steps was reached",
+          "solver failed (step size too small or another diffrax error)",
+          "non-finite state")
+"""What each `status` code means."""
+
+AXIS = "samples"  # the mesh axis the sample dimension is sharded over
+
+
+class Ensemble(eqx.Module):
+    """The result of `rollout`: `trajectory` (a `Trajectory`, or what `summary` returned, with a
+    leading sample axis; NaN for failed samples) and `status` `(N,)` (codes of `STATUS`)."""
+
+    trajectory: object
+    status: jax.Array
+
+    @property
+    def success(self) -> jax.Array:
+        return self.status == 0
+
+    def failures(self) -> dict[int, str]:
+        """{sample index: why it failed} for every failed sample."""
+        s = np.asarray(self.status)
+        return {int(i): STATUS[int(s[i])] for i in np.flatnonzero(s)}
+
+
+def _status(traj: Trajectory, valid) -> jax.Array:
+    finite = jnp.all(jnp.isfinite(traj.x))
+    return jnp.select(
+        [~valid, traj.result == dfx.RESULTS.max_steps_reached,
+         traj.result != dfx.RESULTS.successful, ~finite],
+        [1, 2, 3, 4], 0)
+
+
+def _mask(tree, failed):
+    def nan_if_failed(a):
+        if isinstance(a, jax.Array) and jnp.issubdtype(a.dtype, jnp.floating):
+            return jnp.where(failed, jnp.nan, a)
+        return a
+    return jax.tree.map(nan_if_failed, tree)
+
+
+@eqx.filter_jit
+def _batch(mesh, model, scenario, controller, params, x0, ts, solve, summary):
+    """The jitted, optionally sharded, vmapped `simulate` of one chunk."""
+    dyn, static = eqx.partition((model, scenario, controller), eqx.is_array)
+
+    def local(dyn, params, x0, ts):
+        model, scenario, controller = eqx.combine(dyn, static)
+        # out-of-range samples run as the first valid one of this shard, and are masked after
+        valid = jax.vmap(lambda p: p.is_valid())(params)
+        first = jnp.argmax(valid)
+        params = jax.tree.map(
+            lambda a: jnp.where(valid.reshape((-1,) + (1,) * (a.ndim - 1)), a, a[first]), params)
+
+        def one(p, ok, x0, ts):
+            traj = simulate(model, scenario, p, x0=x0, ts=ts, controller=controller,
+                            throw=False, validate=False, **solve)
+            status = _status(traj, ok)
+            out = traj if summary is None else summary(traj, p)
+            return _mask(out, status != 0), status
+
+        return jax.vmap(one)(params, valid, x0, ts)
+
+    if mesh is None:
+        return local(dyn, params, x0, ts)
+    spec = PartitionSpec(AXIS)
+    # check_vma=False: the solver's while loops hold per-device values that shard_map's
+    # replication check cannot follow; every output is per-sample (sharded) anyway
+    return jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), spec, spec, spec),
+                         out_specs=spec, check_vma=False)(dyn, params, x0, ts)
+
+
+@eqx.filter_jit
+def _initial_states(scenario, params):
+    return jax.vmap(scenario.initial_state)(params)
+
+
+@eqx.filter_jit
+def parameter_sets(params: TruckParams, names: Sequence[str], values: jax.Array) -> TruckParams:
+    """`params` with `names` set to each row of `values` `(N, P)`: a batch for `rollout`."""
+    return jax.vmap(params.with_values, in_axes=(None, 0))(tuple(names), values)
+
+
+def _mesh(devices) -> Mesh | None:
+    devices = jax.devices() if devices is None else list(devices)
+    return Mesh(np.array(devices), (AXIS,)) if len(devices) > 1 else None
+
+
+def _put(tree, mesh):
+    """Host arrays -> global arrays sharded over the sample axis (works on several hosts, each
+    holding the same host arrays)."""
+    if mesh is None:
+        return tree
+    sharding = NamedSharding(mesh, PartitionSpec(AXIS))
+
+    def put(a):
+        a = np.asarray(a)
+        return jax.make_array_from_callback(a.shape, sharding, lambda idx: a[idx])
+    return jax.tree.map(put, tree)
+
+
+def _to_host(tree):
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+        return multihost_utils.process_allgather(tree, tiled=True)
+    return jax.device_get(tree)
+
+
+class _Progress:
+    def __init__(self, total, enabled, stream=sys.stderr):
+        self.total, self.enabled, self.stream, self.t0 = total, enabled, stream, time.perf_counter()
+
+    def __call__(self, done):
+        if not self.enabled:
+            return
+        rate = done / max(time.perf_counter() - self.t0, 1e-9)
+        bar = "#" * int(30 * done / self.total)
+        self.stream.write(f"\r[{bar:<30}] {done}/{self.total} samples, {rate:,.0f}/s")
+        if done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
+            x0: jax.Array | None = None, ts: jax.Array | None = None,
+            controller: AbstractController | None = None,
+            summary: Callable[[Trajectory, TruckParams], object] | None = None,
+            chunk_size: int = 4096, progress: bool = False, devices: Sequence | None = None,
+            outputs: bool = False, **solve) -> Ensemble:
+    """`simulate(model, scenario, p)` for every sample p of the batch `params`.
+
+    **Arguments:**
+    - `params`: a `TruckParams` whose every leaf has a leading sample axis of size N (e.g.
+      `Uniform.relative(...).sample(key, N)`).
+    - `x0`: initial states `(N, n)`, or `(n,)` for all; default each sample's
+      `scenario.initial_state(p)`.
+    - `ts`: save times `(N, T)` or `(T,)` [s]; default the scenario's.
+    - `controller`: replaces the scenario's driver (e.g. an `InputReplay`).
+    - `summary`: `summary(trajectory, p)` -> pytree, applied per sample on the device; only
+      that is kept (peak values of a large ensemble instead of every trajectory). Pass a
+      module-level function: a new lambda on every call compiles anew.
+    - `chunk_size`: samples per compiled batch (rounded up to a multiple of the devices).
+    - `progress`: print a progress bar to stderr.
+    - `devices`: the devices to shard over; default all visible (`jax.devices()`).
+    - `outputs`, and any other keyword of `simulate` (`solver`, `rtol`, `atol`,
+      `stepsize_controller`, `dt0`, `max_steps`, `adjoint`): passed on. `outputs` defaults to
+      False here (states only).
+
+    **Returns:** an `Ensemble` (host arrays).
+    """
+    leaves = jax.tree.leaves(params)
+    n = int(leaves[0].shape[0]) if leaves and jnp.ndim(leaves[0]) else 0
+    if n == 0 or any(jnp.ndim(a) == 0 or a.shape[0] != n for a in leaves):
+        raise ValueError("rollout: every leaf of params needs the same leading sample axis "
+                         "(use a distribution's sample(key, n), or jax.vmap a parameter "
+                         "function)")
+    if x0 is None:
+        x0 = _initial_states(scenario, params)
+    x0 = np.broadcast_to(np.asarray(x0), (n,) + np.shape(x0)[-1:])
+    ts = scenario.save_times() if ts is None else ts
+    ts = np.broadcast_to(np.asarray(ts, x0.dtype), (n,) + np.shape(ts)[-1:])
+    solve = dict(solve, outputs=outputs)
+
+    mesh = _mesh(devices)
+    n_dev = 1 if mesh is None else mesh.size
+    chunk = -(-min(chunk_size, n) // n_dev) * n_dev
+    batch = (jax.device_get(params), x0, ts)
+    bar = _Progress(n, progress)
+    parts = []
+    for start in range(0, n, chunk):
+        idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad with the last sample
+        piece = _put(jax.tree.map(lambda a: np.asarray(a)[idx], batch), mesh)
+        out = _to_host(_batch(mesh, model, scenario, controller, *piece, solve, summary))
+        parts.append(jax.tree.map(lambda a: a[:min(chunk, n - start)], out))
+        bar(min(start + chunk, n))
+    traj, status = (parts[0] if len(parts) == 1 else
+                    jax.tree.map(lambda *a: np.concatenate(a), *parts))
+    return Ensemble(trajectory=traj, status=status)
+
+
+# ------------------------------------------------------------------ the paper's protocol
+class Protocol(eqx.Module):
+    """The re-initialised horizon setup of the paper: the nominal closed-loop run, its stored
+    inputs, and the prediction windows.
+
+    - `run`: the nominal closed-loop `Trajectory` (parameters `params`);
+    - `replay`: its inputs as an `InputReplay` (cubic Hermite with the exact input rates);
+    - `t0` `(W,)` [s]: window starts, every `reinit` seconds while a whole `horizon` fits in the
+      run (a shorter last window would change the array shapes);
+    - `x0` `(W, n)`: the nominal run's state at each start;
+    - `ts` `(W, T)` [s]: each window's save times, t0 + (0, dt, ..., horizon).
+    """
+
+    model: TractorSemitrailer
+    scenario: Scenario
+    params: TruckParams
+    run: Trajectory
+    replay: InputReplay
+    t0: jax.Array
+    x0: jax.Array
+    ts: jax.Array
+    reinit: float = eqx.field(static=True)
+    horizon: float = eqx.field(static=True)
+
+    @property
+    def t(self) -> jax.Array:
+        """`(T,)` [s] time since the window start."""
+        return self.ts[0] - self.t0[0]
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.run.state_names
+
+    def simulate_window(self, params: TruckParams, window, **solve) -> Trajectory:
+        """One prediction: `params` from the nominal state at window `window` (an index, may
+        be traced), replaying the stored inputs (traceable: jit, vmap, jacfwd work)."""
+        return simulate(self.model, self.scenario, params, x0=self.x0[window],
+                        ts=self.ts[window], controller=self.replay, validate=False,
+                        **{"outputs": False, **solve})
+
+
+def make_protocol(scenario: Scenario, params: TruckParams, *,
+                  model: TractorSemitrailer | None = None, reinit: float = 1.0,
+                  horizon: float = 5.0, dt: float = 0.05, **solve) -> Protocol:
+    """Run `scenario` in closed loop at `params` and set up the windows (see `Protocol`).
+
+    **Arguments:** `reinit` [s] the time between restarts and `horizon` [s] the prediction
+    length (both multiples of the scenario's `dt_save`), `dt` [s] the save step of the
+    predictions; other keywords go to `simulate` for the nominal run.
+    """
+    model = TractorSemitrailer() if model is None else model
+    for name, v in (("reinit", reinit), ("horizon", horizon), ("dt", dt)):
+        if not v > 0:
+            raise ValueError(f"{name} [s] must be > 0, got {v}")
+    if horizon > scenario.duration:
+        raise ValueError(f"horizon = {horizon} s is longer than the scenario "
+                         f"({scenario.duration} s)")
+    steps = [round(v / scenario.dt_save) for v in (reinit, horizon)]
+    for name, v, k in (("reinit", reinit, steps[0]), ("horizon", horizon, steps[1])):
+        if abs(k * scenario.dt_save - v) > 1e-9:
+            raise ValueError(f"{name} = {v} s must be a multiple of the scenario's save step "
+                             f"{scenario.dt_save} s")
+    n_t = round(horizon / dt)
+    if abs(n_t * dt - horizon) > 1e-9:
+        raise ValueError(f"horizon = {horizon} s must be a multiple of dt = {dt} s")
+    run = simulate(model, scenario, params, **solve)
+    last = round(scenario.duration / scenario.dt_save) - steps[1]
+    idx = np.arange(0, last + 1, steps[0])
+    t0 = run.t[idx]
+    ts = t0[:, None] + jnp.linspace(0.0, horizon, n_t + 1, dtype=t0.dtype)[None]
+    return Protocol(model=model, scenario=scenario, params=params, run=run,
+                    replay=InputReplay(run.t, run.u, run.u_rate), t0=t0, x0=run.x[idx], ts=ts,
+                    reinit=float(reinit), horizon=float(horizon))
+
+
+class Prediction(eqx.Module):
+    """The re-initialised horizon predictions of N sampled models (see `predict`).
+
+    - `t0` `(W,)` window starts [s], `t` `(T,)` time within a window [s];
+    - `x` `(W, N, T, n)` the sampled models' predictions (NaN where `status` != 0);
+    - `nominal` `(W, T, n)` the nominal model's prediction with the same inputs;
+    - `status` `(W, N)` per window and sample (codes of `STATUS`);
+    - `values` `(N, P)` the sampled values of `names` (SI);
+    - `lower`, `upper` `(W, T, n)` min and max, `q` `(Q, W, T, n)` the `quantiles` over the
+      successful samples.
+    """
+
+    t0: np.ndarray
+    t: np.ndarray
+    x: np.ndarray
+    nominal: np.ndarray
+    status: np.ndarray
+    values: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    q: np.ndarray
+    names: tuple[str, ...] = eqx.field(static=True)
+    state_names: tuple[str, ...] = eqx.field(static=True)
+    quantiles: tuple[float, ...] = eqx.field(static=True)
+
+    def state(self, name: str) -> np.ndarray:
+        """`(W, N, T)` the predictions of the state `name`."""
+        return self.x[..., self.state_names.index(name)]
+
+    def spread(self, name: str) -> np.ndarray:
+        """`(W, T)` upper - lower of the state `name`."""
+        i = self.state_names.index(name)
+        return self.upper[..., i] - self.lower[..., i]
+
+
+def _states(traj: Trajectory, params) -> jax.Array:
+    return traj.x
+
+
+def envelopes(x: np.ndarray, quantiles: Sequence[float], ok: np.ndarray | None = None):
+    """(min, max, quantiles) over axis 1 (samples) of `x` `(W, N, ...)`, using per window only
+    the samples where `ok` `(W, N)` (default: all)."""
+    x = np.asarray(x)
+    ok = np.ones(x.shape[:2], bool) if ok is None else np.asarray(ok)
+    q = np.asarray(quantiles)
+    shape = x.shape[:1] + x.shape[2:]
+    lower, upper = np.full(shape, np.nan), np.full(shape, np.nan)
+    qs = np.full(q.shape + shape, np.nan)
+    for w in range(x.shape[0]):
+        xw = x[w, ok[w]]
+        if len(xw):
+            lower[w], upper[w] = xw.min(axis=0), xw.max(axis=0)
+            qs[:, w] = np.quantile(xw, q, axis=0)
+    return lower, upper, qs
+
+
+def predict(protocol: Protocol, distribution: AbstractDistribution, *, n: int = 100,
+            key: jax.Array | None = None, seed: int = 0,
+            quantiles: Sequence[float] = (0.05, 0.5, 0.95), chunk_size: int = 4096,
+            progress: bool = False, devices: Sequence | None = None, **solve) -> Prediction:
+    """The paper's study: N models drawn from `distribution` (and the nominal one) predicted
+    over every window of `protocol`, as one batch of W (N + 1) rollouts.
+
+    **Arguments:** `n` samples, drawn with `key` (default `jax.random.key(seed)`); the same
+    models serve every window. `quantiles` for the envelopes; `chunk_size`, `progress`,
+    `devices` and the solver keywords as in `rollout`.
+    """
+    if n < 1:
+        raise ValueError(f"predict: n (samples) must be >= 1, got {n}")
+    key = jax.random.key(seed) if key is None else key
+    values = distribution.sample_values(key, n)
+    nominal = protocol.params.values(distribution.names)
+    theta = jnp.concatenate([nominal[None], values])  # member 0: the nominal model
+    W, M = protocol.t0.shape[0], n + 1
+    theta = jnp.broadcast_to(theta, (W, M, theta.shape[1])).reshape(W * M, -1)
+    params = parameter_sets(protocol.params, distribution.names, theta)
+    x0 = jnp.repeat(protocol.x0, M, axis=0)
+    ts = jnp.repeat(protocol.ts, M, axis=0)
+    ens = rollout(protocol.model, protocol.scenario, params, x0=x0, ts=ts,
+                  controller=protocol.replay, summary=_states, chunk_size=chunk_size,
+                  progress=progress, devices=devices, **solve)
+    x = np.asarray(ens.trajectory).reshape(W, M, *ens.trajectory.shape[1:])
+    status = np.asarray(ens.status).reshape(W, M)
+    lower, upper, q = envelopes(x[:, 1:], quantiles, status[:, 1:] == 0)
+    return Prediction(t0=np.asarray(protocol.t0), t=np.asarray(protocol.t), x=x[:, 1:],
+                      nominal=x[:, 0], status=status[:, 1:], values=np.asarray(values),
+                      lower=lower, upper=upper, q=q, names=distribution.names,
+                      state_names=protocol.state_names, quantiles=tuple(quantiles))
