@@ -334,10 +334,12 @@ class TruckParams(eqx.Module):
         return self
 
     def is_valid(self) -> jax.Array:
-        """The rules of `validate` as a traceable boolean scalar: every value finite and in its
-        range, both inertia tensors positive definite, every static axle load and the kingpin
-        load positive. Under `vmap` it gives one flag per sample (the ensembles use it to set
-        aside, not to run, samples drawn outside the physical range)."""
+        """The value rules of `validate` as a traceable boolean scalar: every value finite and in
+        its range, both inertia tensors positive definite, the outlines and the tractor's axle
+        order consistent, every static axle load and the kingpin load positive (the structural
+        rules, which cannot change under sampling, are `validate`'s alone). Under `vmap` it
+        gives one flag per sample (the ensembles use it to set aside, not to run, samples drawn
+        outside the physical range)."""
         ok = jnp.array(True)
         for module in (self, self.tractor, self.trailer, self.fifth_wheel, self.axles):
             for f in _numeric_fields(module):
@@ -346,7 +348,11 @@ class TruckParams(eqx.Module):
                 ok = ok & jnp.all(jnp.isfinite(v) & rule)
         for uname in UNIT_NAMES:
             u = getattr(self, uname)
-            ok = ok & (u.Ixx * u.Izz > u.Ixz ** 2)
+            ok = ok & (u.Ixx * u.Izz > u.Ixz ** 2) & (u.x_front > u.x_rear)
+        a = self.axles
+        unit, steered = np.asarray(a.unit), np.asarray(a.steered)
+        front, rear = (unit == TRACTOR) & steered, (unit == TRACTOR) & ~steered
+        ok = ok & (jnp.mean(a.x[front]) > jnp.mean(a.x[rear]))
         loads, F_K = self.axle_loads(jnp)
         return ok & jnp.all(loads > 0) & (F_K > 0)
 

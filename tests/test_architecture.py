@@ -21,6 +21,9 @@ ALLOWED = {
     "scenarios": {"controllers", "state", "paths"},
     "simulate": {"model", "params", "scenarios", "state", "controllers", "paths", "kinematics"},
     "sensitivity": {"controllers", "model", "params", "scenarios", "simulate", "state"},
+    "distributions": {"params"},
+    "ensemble": {"controllers", "distributions", "model", "params", "scenarios", "simulate"},
+    "propagation": {"distributions", "ensemble", "paths", "simulate"},
     "io": {"params"},
     "plotting": set(),
 }

@@ -125,3 +125,40 @@ def test_sensitivity_runs_in_float32(tmp_path):
         expect = np.asarray(ref.series("roll_s", "trailer.h"))
         # float32 against float64: within 1e-3 of the peak (measured: 2e-5)
         assert np.abs(f["n_roll_s"][0] - expect).max() < 1e-3 * np.abs(expect).max()
+
+
+def test_predict_writes_the_layout_and_figures(tmp_path):
+    out, figs = tmp_path / "pred.npz", tmp_path / "figs"
+    args = ["predict", "--scenario", "overtake", "--eps", "0.05,0.15", "--samples", "6",
+            "--seed", "2", "--reinit", "4", "--horizon", "3", "--states", "x_s,y_s,roll_s",
+            "--out", str(out), "--plot", str(figs)]
+    r = _run(*args)
+    assert r.returncode == 0, r.stderr
+    with np.load(out) as f:
+        meta = json.loads(str(f["metadata"]))
+        W, T = f["t0"].shape[0], f["t"].shape[0]
+        assert (W, T) == (5, 61)  # starts 0, 4, ..., 16 s (a 3 s horizon fits in 22 s)
+        assert f["eps0.05_roll_s"].shape == (W, 6, T) and f["nominal_roll_s"].shape == (W, T)
+        assert f["eps0.15_q_y_s"].shape == (3, W, T) and f["eps0.15_values"].shape == (6, 6)
+        assert "eps0.05_vx" not in f.files  # only the requested states
+        lo, hi = f["eps0.15_min_roll_s"], f["eps0.15_max_roll_s"]
+        assert (lo <= f["nominal_roll_s"] + 1e-12).all() and (hi >= lo).all()
+        # the same seed draws the same uniforms for every eps: deviations scale with eps
+        mu = np.asarray(jt.TruckParams.nominal().values(meta["wrt"]))
+        np.testing.assert_allclose(f["eps0.15_values"] / mu - 1,
+                                   3 * (f["eps0.05_values"] / mu - 1), rtol=0, atol=1e-9)
+        first = f["eps0.05_roll_s"].copy()
+    assert meta["samples"] == 6 and meta["states"] == ["x_s", "y_s", "roll_s"]
+    assert meta["status_codes"][0] == "ok" and "layout" in meta
+    assert (figs / "fig6_ot_predictions.png").stat().st_size > 10_000
+    r = _run(*args[:-4], "--out", str(tmp_path / "again.npz"))  # same seed, same arrays
+    assert r.returncode == 0, r.stderr
+    with np.load(tmp_path / "again.npz") as f:
+        np.testing.assert_array_equal(f["eps0.05_roll_s"], first)
+
+
+def test_predict_rejects_bad_input_with_the_unit():
+    r = _run("predict", "--eps", "5")
+    assert r.returncode == 2 and "--eps" in r.stderr and "fraction" in r.stderr
+    r = _run("predict", "--reinit", "0.013")
+    assert r.returncode == 2 and "reinit = 0.013 s" in r.stderr
