@@ -4,9 +4,12 @@ import importlib.metadata
 
 from . import (
     controllers as controllers,
+    distributions as distributions,
+    ensemble as ensemble,
     forces as forces,
     kinematics as kinematics,
     paths as paths,
+    propagation as propagation,
 )
 from .controllers import (
     AbstractController as AbstractController,
@@ -70,4 +73,4 @@ from .tyres import AbstractTyreModel as AbstractTyreModel, LinearTyre as LinearT
 try:
     __version__ = importlib.metadata.version("jaxtruck")
 except importlib.metadata.PackageNotFoundError:  # running from a source tree
-    __version__ = "0.2.0+local"
+    __version__ = "0.3.0+local"

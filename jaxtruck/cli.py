@@ -228,6 +228,7 @@ def prediction_arrays(pred, prefix: str, states) -> dict:
 def _cmd_predict(args):
     from pathlib import Path
 
+    import jax
     import numpy as np
 
     from .distributions import Uniform
@@ -270,7 +271,8 @@ def _cmd_predict(args):
         return 2
     W, T = protocol.ts.shape
     print(f"{scenario.name}: {W} windows of {args.horizon:g} s every {args.reinit:g} s, "
-          f"{args.samples} samples per eps, {W * (args.samples + 1)} rollouts per eps")
+          f"{args.samples} samples per eps, {W * (args.samples + 1)} rollouts per eps, on "
+          f"{jax.device_count()} device(s)")
     arrays = {"t0": np.asarray(protocol.t0), "t": np.asarray(protocol.t),
               "eps": np.asarray(eps_list), "wrt": np.array(wrt),
               "quantiles": np.asarray(quantiles), "run_t": np.asarray(protocol.run.t)}
@@ -318,6 +320,7 @@ def _cmd_predict(args):
             "status_codes": list(STATUS), "summary": summary,
             "solver": {"name": "Tsit5", "rtol": args.rtol, "atol": args.atol},
             "dtype": "float32" if args.float32 else "float64",
+            "devices": [str(d) for d in jax.devices()],
             "timings_s": timings, "versions": _versions(), "params_toml": params_to_toml(params)}
     if args.out:
         save_npz(args.out, arrays, meta)
@@ -396,12 +399,34 @@ def _beyond(args, protocol, params, wrt, eps_list, timings):
     return out
 
 
+def _host_devices(argv):
+    """`predict` shards its samples over host devices, one per core by default (one CPU device
+    uses one core for this workload). XLA reads the flag when the backend starts, which
+    importing jaxtruck does not do; an XLA_FLAGS set by the user wins."""
+    import os
+
+    n = os.cpu_count() or 1
+    if "--devices" in argv:
+        i = argv.index("--devices")
+        try:
+            n = int(argv[i + 1])
+        except (IndexError, ValueError):
+            n = 0
+        if n < 1:
+            raise SystemExit("jaxtruck: error: --devices must be an integer >= 1")
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags and n > 1:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+
+
 def main(argv=None) -> int:
     import jax
 
     # float64 is the reference; it must be in force before any array of the package is made
     argv = sys.argv[1:] if argv is None else list(argv)
     jax.config.update("jax_enable_x64", "--float32" not in argv)
+    if argv[:1] == ["predict"]:
+        _host_devices(argv)
     from .params import ParameterError
     from .scenarios import SCENARIOS
     from .sensitivity import METHODS, PAPER_PARAMETERS
@@ -478,8 +503,14 @@ def main(argv=None) -> int:
                          "propagation and the worst-case search of peak trailer roll, on the "
                          "window with the largest nominal peak")
     pr.add_argument("--mc-samples", type=int, default=10_000)
-    pr.add_argument("--chunk-size", type=int, default=4096, help="rollouts per compiled batch")
+    pr.add_argument("--chunk-size", type=int, default=512,
+                    help="rollouts per compiled batch (512 ran fastest here: larger batches "
+                         "fall out of cache)")
     pr.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    pr.add_argument("--devices", type=int, default=None,
+                    help="CPU host devices to shard the samples over (default: one per core; "
+                         "sets XLA_FLAGS=--xla_force_host_platform_device_count before JAX "
+                         "starts, unless XLA_FLAGS already sets it)")
     pr.add_argument("--out", metavar="PRED.npz", help="write the arrays by name")
     pr.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
     add_solver(pr, 1e-6, 1e-8)

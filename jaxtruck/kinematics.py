@@ -16,6 +16,7 @@ R_S = R_z(psi) R_y(theta) R_x(phi) (`model.md` 2.1, open choice 1; default kept)
 """
 
 import jax.numpy as jnp
+import numpy as np
 
 
 # ---------------------------------------------------------------- elementary rotations
@@ -169,7 +170,8 @@ def outline_corners(hx, hy, yaw, x_front, x_rear, width):
 
 
 # ---------------------------------------------------------------- world form (oracle)
-E_Z = jnp.array([0.0, 0.0, 1.0])
+E_Z = np.array([0.0, 0.0, 1.0])  # NumPy: a module-level jnp array would start the backend at
+# import, before a user (or the CLI) could still set XLA_FLAGS for host devices
 
 
 def sprung_rotation_world(roll, pitch, yaw):

@@ -344,7 +344,7 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
             a.axvline(wr, color="C3", lw=1.2, label=f"worst case found {wr:.2f}")
             a.set(xlabel=f"{risk_label} [{unit}]", ylabel="density",
                   title=f"eps = {100 * e:g} %")
-            a.legend(loc="upper left", fontsize=6)
+            a.legend(loc="center right", fontsize=6)
         if title:
             fig.suptitle(title)
     return fig

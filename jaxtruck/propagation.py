@@ -105,7 +105,7 @@ def _run(protocol, dist, risk, w, theta, chunk_size, progress, devices, solve):
 
 def monte_carlo(protocol: Protocol, dist: AbstractDistribution, risk, *, n: int = 10_000,
                 key: jax.Array | None = None, seed: int = 0, windows=None,
-                chunk_size: int = 4096, progress: bool = False, devices: Sequence | None = None,
+                chunk_size: int = 512, progress: bool = False, devices: Sequence | None = None,
                 **solve) -> Propagation:
     """Sample mean and standard deviation over `n` models drawn from `dist` (failed samples
     left out), and every sample's `risk`."""
@@ -162,7 +162,7 @@ def unscented(protocol: Protocol, dist: AbstractDistribution, risk, *, windows=N
     weight is negative (as it is for kappa < 0), and is exact for a linear response."""
     w = _windows(protocol, windows)
     points, wts = sigma_points(dist, kappa)
-    x, r, status = _run(protocol, dist, risk, w, points, 4096, False, devices, solve)
+    x, r, status = _run(protocol, dist, risk, w, points, 512, False, devices, solve)
     wts = np.asarray(wts)
     mean = np.einsum("i,wi...->w...", wts, x)
     dx = x[:, 1:] - x[:, :1]

@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -149,6 +150,7 @@ def test_predict_writes_the_layout_and_figures(tmp_path):
                                    3 * (f["eps0.05_values"] / mu - 1), rtol=0, atol=1e-9)
         first = f["eps0.05_roll_s"].copy()
     assert meta["samples"] == 6 and meta["states"] == ["x_s", "y_s", "roll_s"]
+    assert len(meta["devices"]) == max(os.cpu_count() or 1, 1)  # one host device per core
     assert meta["status_codes"][0] == "ok" and "layout" in meta
     assert (figs / "fig6_ot_predictions.png").stat().st_size > 10_000
     r = _run(*args[:-4], "--out", str(tmp_path / "again.npz"))  # same seed, same arrays

@@ -198,3 +198,62 @@ def test_two_devices_give_the_same_predictions(tmp_path, ic_protocol):
                      (ic_protocol.t0[15:], ic_protocol.x0[15:], ic_protocol.ts[15:]))
     here = predict(pr, Uniform.relative(P, PAPER_PARAMETERS, 0.15), n=24, seed=3)
     np.testing.assert_allclose(here.x, one, rtol=0, atol=1e-12 * np.abs(one).max())
+
+
+def test_importing_jaxtruck_leaves_the_host_device_count_open():
+    """XLA reads --xla_force_host_platform_device_count when the backend starts: importing the
+    package must not start it, so that a script (or the CLI) can still ask for host devices."""
+    code = ("import os, jaxtruck, jaxtruck.cli\n"
+            "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=2'\n"
+            "import jax; print(jax.device_count())")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0 and r.stdout.strip() == "2", r.stderr[-2000:]
+
+
+MULTIHOST = textwrap.dedent("""
+    import sys
+    import jax
+    pid, port, out = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator_address=f"localhost:{port}", num_processes=2,
+                               process_id=pid)
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+    import equinox as eqx
+    import jaxtruck as jt
+    from jaxtruck.distributions import Uniform
+    from jaxtruck.ensemble import make_protocol, predict
+    from jaxtruck.sensitivity import PAPER_PARAMETERS
+    assert jax.process_count() == 2 and len(jax.devices()) == 2
+    p = jt.TruckParams.nominal()
+    pr = make_protocol(jt.increasing_curve(), p)
+    pr = eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), pr, (pr.t0[15:], pr.x0[15:], pr.ts[15:]))
+    x = predict(pr, Uniform.relative(p, PAPER_PARAMETERS, 0.15), n=24, seed=3).x
+    np.save(out, x)
+""")
+
+
+@pytest.mark.slow
+def test_two_processes_through_jax_distributed(tmp_path, ic_protocol):
+    """The README's multi-host recipe, as two processes on this machine (one CPU device each,
+    gloo collectives): both receive the whole result, equal to one process's."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = str(s.getsockname()[1])
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    procs = [subprocess.Popen([sys.executable, "-c", MULTIHOST, str(i), port,
+                               str(tmp_path / f"x{i}.npy")], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for i in range(2)]
+    logs = [p.communicate(timeout=600)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs), logs
+    x0, x1 = np.load(tmp_path / "x0.npy"), np.load(tmp_path / "x1.npy")
+    np.testing.assert_array_equal(x0, x1)
+    pr = eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), ic_protocol,
+                     (ic_protocol.t0[15:], ic_protocol.x0[15:], ic_protocol.ts[15:]))
+    here = predict(pr, Uniform.relative(P, PAPER_PARAMETERS, 0.15), n=24, seed=3).x
+    np.testing.assert_allclose(x0, here, rtol=0, atol=1e-12 * np.abs(here).max())
