@@ -213,7 +213,6 @@ def _floats(text, what):
 
 def prediction_arrays(pred, prefix: str, states) -> dict:
     """The npz arrays of one `Prediction` (see `jaxtruck predict --help` for the layout)."""
-    import numpy as np
 
     out = {f"{prefix}values": pred.values, f"{prefix}status": pred.status}
     for name in states:
@@ -221,7 +220,7 @@ def prediction_arrays(pred, prefix: str, states) -> dict:
         out[f"{prefix}{name}"] = pred.x[..., i]
         out[f"{prefix}min_{name}"] = pred.lower[..., i]
         out[f"{prefix}max_{name}"] = pred.upper[..., i]
-        out[f"{prefix}q_{name}"] = np.moveaxis(pred.q[..., i], 0, 0)
+        out[f"{prefix}q_{name}"] = pred.q[..., i]
     return out
 
 
@@ -246,9 +245,14 @@ def _cmd_predict(args):
         print(f"jaxtruck: error: --eps values must lie in (0, 1) (fractions), got {args.eps}",
               file=sys.stderr)
         return 2
-    if args.samples < 1:
-        print("jaxtruck: error: --samples must be >= 1", file=sys.stderr)
+    if len({_eps_key(e) for e in eps_list}) != len(eps_list):
+        print(f"jaxtruck: error: --eps names a value twice: {args.eps}", file=sys.stderr)
         return 2
+    for flag, v in (("--samples", args.samples), ("--mc-samples", args.mc_samples),
+                    ("--chunk-size", args.chunk_size)):
+        if v < 1:
+            print(f"jaxtruck: error: {flag} must be >= 1, got {v}", file=sys.stderr)
+            return 2
     if any(not 0 <= q <= 1 for q in quantiles):
         print("jaxtruck: error: --quantiles must lie in [0, 1]", file=sys.stderr)
         return 2
@@ -305,7 +309,7 @@ def _cmd_predict(args):
               f"{summary[f'{eps:g}']['samples_over_4_deg']}/{args.samples} samples over 4 deg"
               + (f", failed: {failed}" if failed else ""))
     if args.beyond:
-        arrays.update(_beyond(args, protocol, params, wrt, eps_list, timings))
+        arrays.update(_beyond(args, protocol, params, wrt, eps_list, timings, arrays))
     meta = {"scenario": scenario.name, "wrt": list(wrt), "eps": eps_list,
             "samples": args.samples, "seed": args.seed, "reinit_s": args.reinit,
             "horizon_s": args.horizon, "dt_s": args.dt, "quantiles": quantiles,
@@ -347,20 +351,17 @@ def _cmd_predict(args):
     return 0
 
 
-def _beyond(args, protocol, params, wrt, eps_list, timings):
+def _beyond(args, protocol, params, wrt, eps_list, timings, arrays):
     """Monte Carlo, linearised and sigma-point propagation and the worst-case search, on the
-    window with the largest nominal peak trailer roll."""
-    import jax
+    window with the largest nominal peak trailer roll (of the nominal predictions in
+    `arrays`)."""
     import numpy as np
 
     from .distributions import Uniform
     from .plotting import _eps_key
     from .propagation import PeakRoll, linearised, monte_carlo, unscented, worst_case
 
-    i = protocol.state_names.index("roll_s")
-    nominal = np.asarray(jax.vmap(lambda w: protocol.simulate_window(protocol.params, w).x)(
-        np.arange(protocol.t0.shape[0])))
-    w = int(np.argmax(np.abs(nominal[..., i]).max(axis=1)))
+    w = int(np.argmax(np.abs(arrays["nominal_roll_s"]).max(axis=1)))
     out = {"beyond_window": np.asarray(w), "beyond_t0": np.asarray(protocol.t0[w])}
     risk = PeakRoll()
     print(f"beyond sampling, window {w} (t0 = {float(protocol.t0[w]):g} s), risk: peak "
@@ -405,16 +406,15 @@ def _host_devices(argv):
     importing jaxtruck does not do; an XLA_FLAGS set by the user wins."""
     import os
 
-    n = os.cpu_count() or 1
-    if "--devices" in argv:
-        i = argv.index("--devices")
-        try:
-            n = int(argv[i + 1])
-        except (IndexError, ValueError):
-            n = 0
-        if n < 1:
-            raise SystemExit("jaxtruck: error: --devices must be an integer >= 1")
-    flags = os.environ.get("XLA_FLAGS", "")
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    for i, a in enumerate(argv):
+        if a == "--devices" or a.startswith("--devices="):
+            v = a.split("=", 1)[1] if "=" in a else (argv[i + 1] if i + 1 < len(argv) else "")
+            n = int(v) if v.isdigit() else 0
+            if n < 1:
+                raise SystemExit(f"jaxtruck: error: --devices must be an integer >= 1, got {v!r}")
+    flags = os.environ.get("XLA_FLAGS", "")  # (this process's environment: in-process callers
+    # of main() keep the flag for the processes they start later)
     if "xla_force_host_platform_device_count" not in flags and n > 1:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
 
@@ -431,7 +431,7 @@ def main(argv=None) -> int:
     from .scenarios import SCENARIOS
     from .sensitivity import METHODS, PAPER_PARAMETERS
 
-    ap = argparse.ArgumentParser(prog="jaxtruck", description=__doc__)
+    ap = argparse.ArgumentParser(prog="jaxtruck", description=__doc__, allow_abbrev=False)
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     def add_params(p):

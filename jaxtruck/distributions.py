@@ -124,8 +124,12 @@ class Uniform(AbstractDistribution):
         names = _names(params, names)
         mu = params.values(names)
         eps = jnp.asarray(eps, mu.dtype)
-        if _concrete(eps) and not np.all(np.asarray(eps) > 0):
-            raise ParameterError(f"Uniform.relative: eps [-] must be > 0, got {np.asarray(eps)}")
+        if eps.ndim and eps.shape != (len(names),):
+            raise ParameterError(f"Uniform.relative: eps [-] must be one number or one per "
+                                 f"parameter {names}, got shape {eps.shape}")
+        if _concrete(eps) and not np.all((np.asarray(eps) > 0) & (np.asarray(eps) < 1)):
+            raise ParameterError(f"Uniform.relative: eps [-] (a fraction of each value) must lie "
+                                 f"in (0, 1), got {np.asarray(eps)}")
         if _concrete(mu) and np.any(np.asarray(mu) == 0):
             zero = [n for n, m in zip(names, np.asarray(mu)) if m == 0]
             raise ParameterError(f"Uniform.relative: {', '.join(zero)} is zero, so a relative "
@@ -164,8 +168,11 @@ class Normal(AbstractDistribution):
         dtype = params.values(self.names).dtype
         self.loc = _vector(mean, self.names, "Normal: mean", params, dtype)
         self.scale = _vector(std, self.names, "Normal: std", params, dtype)
-        if _concrete(self.scale) and not np.all(np.asarray(self.scale) >= 0):
-            raise ParameterError(f"Normal: std must be >= 0, got {np.asarray(self.scale)}")
+        if _concrete(self.scale) and not np.all(np.asarray(self.scale) > 0):
+            bad = [f"{n} = {s} [{params.unit_of(n)}]" for n, s in
+                   zip(self.names, np.asarray(self.scale)) if not s > 0]
+            raise ParameterError(f"Normal: std must be > 0 (leave a parameter known exactly out "
+                                 f"of names): {', '.join(bad)}")
 
     @classmethod
     def relative(cls, params: TruckParams, names: Sequence[str], rel_std) -> "Normal":
@@ -203,9 +210,9 @@ class LogNormal(AbstractDistribution):
         dtype = params.values(self.names).dtype
         self.log_mean = _vector(log_mean, self.names, "LogNormal: log_mean", params, dtype)
         self.log_std = _vector(log_std, self.names, "LogNormal: log_std", params, dtype)
-        if _concrete(self.log_std) and not np.all(np.asarray(self.log_std) >= 0):
-            raise ParameterError(f"LogNormal: log_std must be >= 0, got "
-                                 f"{np.asarray(self.log_std)}")
+        if _concrete(self.log_std) and not np.all(np.asarray(self.log_std) > 0):
+            bad = [n for n, s in zip(self.names, np.asarray(self.log_std)) if not s > 0]
+            raise ParameterError(f"LogNormal: log_std [-] must be > 0 for {', '.join(bad)}")
 
     @classmethod
     def relative(cls, params: TruckParams, names: Sequence[str], cv) -> "LogNormal":
@@ -233,8 +240,9 @@ class LogNormal(AbstractDistribution):
 
     @property
     def kurtosis(self) -> float:
-        # the log-normal's kurtosis depends on log_std; the sigma points use the normal value
-        # (exact for small log_std, which is the use: a few % to tens of % of variation)
+        # the sigma points are symmetric and cannot follow the log-normal's skew; they use the
+        # normal value 3 (the log-normal's is 3.16 at cv = 0.1 and 4.6 at cv = 0.3, so they
+        # suit a spread of up to about 10 %)
         return 3.0
 
 
@@ -259,11 +267,13 @@ class MultivariateNormal(AbstractDistribution):
                                  f"{self.names}, got {self.cov.shape}")
         if _concrete(self.cov):
             c = np.asarray(self.cov)
+            units = ", ".join(f"{n} [{params.unit_of(n)}]" for n in self.names)
             if not np.allclose(c, c.T, rtol=1e-10, atol=0):
-                raise ParameterError("MultivariateNormal: cov must be symmetric")
+                raise ParameterError(f"MultivariateNormal: cov (over {units}) must be symmetric")
             if not np.all(np.linalg.eigvalsh(c) > 0):
-                raise ParameterError("MultivariateNormal: cov must be positive definite (for "
-                                     "a parameter known exactly, leave it out of names)")
+                raise ParameterError(f"MultivariateNormal: cov (over {units}) must be positive "
+                                     f"definite (for a parameter known exactly, leave it out "
+                                     f"of names)")
 
     def sample_values(self, key, n):
         z = jax.random.normal(key, (n, len(self.names)), self.loc.dtype)
@@ -297,6 +307,8 @@ def sigma_points(dist: AbstractDistribution, kappa: float | None = None):
     if not P + kappa > 0:
         raise ValueError(f"sigma_points: P + kappa must be > 0, got P = {P}, kappa = {kappa}")
     L = jnp.linalg.cholesky(cov) * math.sqrt(P + kappa)
+    if _concrete(L) and not np.all(np.isfinite(np.asarray(L))):
+        raise ValueError("sigma_points: the covariance is not positive definite")
     points = jnp.concatenate([mu[None], mu + L.T, mu - L.T])
     w = jnp.full(2 * P + 1, 1 / (2 * (P + kappa)), mu.dtype).at[0].set(kappa / (P + kappa))
     return points, w

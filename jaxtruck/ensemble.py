@@ -3,9 +3,10 @@ re-initialised horizon predictions (its section V-B, Figs 5 and 6).
 
 - `rollout(model, scenario, params, ...)`: one `simulate` per sample, vmapped, `throw=False`,
   with a per-sample `status` (0 = ok; `STATUS` says what the others mean). A failed sample's
-  arrays are NaN and never change the others: samples whose parameters are out of range
-  (`TruckParams.is_valid`) are not run at all, and a solver failure (maximum steps, non-finite
-  state) stays in its own lane of the batch. Large batches run in chunks of `chunk_size`
+  arrays are NaN and never change the others: a sample whose parameters are out of range
+  (`TruckParams.is_valid`) runs as a copy of the first valid sample (no extra cost) and is
+  masked, and a solver failure (maximum steps, non-finite state) stays in its own lane of the
+  batch. Large batches run in chunks of `chunk_size`
   (the last padded, so one compiled shape serves all), with an optional progress bar.
 - Sharding: when more than one device is visible (several GPUs, or a CPU started with
   `XLA_FLAGS=--xla_force_host_platform_device_count=2`, or several hosts after
@@ -82,17 +83,12 @@ def _mask(tree, failed):
 
 
 @eqx.filter_jit
-def _batch(mesh, model, scenario, controller, params, x0, ts, solve, summary):
+def _batch(mesh, model, scenario, controller, params, valid, x0, ts, solve, summary):
     """The jitted, optionally sharded, vmapped `simulate` of one chunk."""
     dyn, static = eqx.partition((model, scenario, controller), eqx.is_array)
 
-    def local(dyn, params, x0, ts):
+    def local(dyn, params, valid, x0, ts):
         model, scenario, controller = eqx.combine(dyn, static)
-        # out-of-range samples run as the first valid one of this shard, and are masked after
-        valid = jax.vmap(lambda p: p.is_valid())(params)
-        first = jnp.argmax(valid)
-        params = jax.tree.map(
-            lambda a: jnp.where(valid.reshape((-1,) + (1,) * (a.ndim - 1)), a, a[first]), params)
 
         def one(p, ok, x0, ts):
             traj = simulate(model, scenario, p, x0=x0, ts=ts, controller=controller,
@@ -104,12 +100,17 @@ def _batch(mesh, model, scenario, controller, params, x0, ts, solve, summary):
         return jax.vmap(one)(params, valid, x0, ts)
 
     if mesh is None:
-        return local(dyn, params, x0, ts)
+        return local(dyn, params, valid, x0, ts)
     spec = PartitionSpec(AXIS)
     # check_vma=False: the solver's while loops hold per-device values that shard_map's
     # replication check cannot follow; every output is per-sample (sharded) anyway
-    return jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), spec, spec, spec),
-                         out_specs=spec, check_vma=False)(dyn, params, x0, ts)
+    return jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), spec, spec, spec, spec),
+                         out_specs=spec, check_vma=False)(dyn, params, valid, x0, ts)
+
+
+@eqx.filter_jit
+def _valid(params):
+    return jax.vmap(lambda p: p.is_valid())(params)
 
 
 @eqx.filter_jit
@@ -196,8 +197,18 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     n = int(leaves[0].shape[0]) if leaves and jnp.ndim(leaves[0]) else 0
     if n == 0 or any(jnp.ndim(a) == 0 or a.shape[0] != n for a in leaves):
         raise ValueError("rollout: every leaf of params needs the same leading sample axis "
-                         "(use a distribution's sample(key, n), or jax.vmap a parameter "
-                         "function)")
+                         "of size >= 1 (use a distribution's sample(key, n), or jax.vmap a "
+                         "parameter function)")
+    if chunk_size < 1:
+        raise ValueError(f"rollout: chunk_size must be >= 1, got {chunk_size}")
+    # out-of-range samples run as the first valid one (so never as NaN parameters that would
+    # hold the batch to max_steps), and are masked after
+    params = jax.device_get(params)
+    valid = np.asarray(_valid(params))
+    if valid.any() and not valid.all():
+        first = int(np.argmax(valid))
+        params = jax.tree.map(
+            lambda a: np.where(valid.reshape((-1,) + (1,) * (a.ndim - 1)), a, a[first]), params)
     if x0 is None:
         x0 = _initial_states(scenario, params)
     x0 = np.broadcast_to(np.asarray(x0), (n,) + np.shape(x0)[-1:])
@@ -208,7 +219,11 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     mesh = _mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
-    batch = (jax.device_get(params), x0, ts)
+    if not valid.any():  # nothing to run
+        raise ValueError("rollout: every sample's parameters are out of range (non-finite, or "
+                         "violating TruckParams.validate's rules); TruckParams.validate() on one "
+                         "of them names the parameter")
+    batch = (params, valid, x0, ts)
     bar = _Progress(n, progress)
     parts = []
     for start in range(0, n, chunk):
@@ -303,7 +318,7 @@ class Prediction(eqx.Module):
     - `t0` `(W,)` window starts [s], `t` `(T,)` time within a window [s];
     - `x` `(W, N, T, n)` the sampled models' predictions (NaN where `status` != 0);
     - `nominal` `(W, T, n)` the nominal model's prediction with the same inputs;
-    - `status` `(W, N)` per window and sample (codes of `STATUS`);
+    - `status` `(W, N)` per window and sample (codes of `STATUS`), `nominal_status` `(W,)`;
     - `values` `(N, P)` the sampled values of `names` (SI);
     - `lower`, `upper` `(W, T, n)` min and max, `q` `(Q, W, T, n)` the `quantiles` over the
       successful samples.
@@ -314,6 +329,7 @@ class Prediction(eqx.Module):
     x: np.ndarray
     nominal: np.ndarray
     status: np.ndarray
+    nominal_status: np.ndarray
     values: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
@@ -389,6 +405,7 @@ def predict(protocol: Protocol, distribution: AbstractDistribution, *, n: int = 
     status = np.asarray(ens.status).reshape(W, M)
     lower, upper, q = envelopes(x[:, 1:], quantiles, status[:, 1:] == 0)
     return Prediction(t0=np.asarray(protocol.t0), t=np.asarray(protocol.t), x=x[:, 1:],
-                      nominal=x[:, 0], status=status[:, 1:], values=np.asarray(values),
+                      nominal=x[:, 0], status=status[:, 1:], nominal_status=status[:, 0],
+                      values=np.asarray(values),
                       lower=lower, upper=upper, q=q, names=distribution.names,
                       state_names=protocol.state_names, quantiles=tuple(quantiles))

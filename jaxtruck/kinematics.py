@@ -170,8 +170,10 @@ def outline_corners(hx, hy, yaw, x_front, x_rear, width):
 
 
 # ---------------------------------------------------------------- world form (oracle)
-E_Z = np.array([0.0, 0.0, 1.0])  # NumPy: a module-level jnp array would start the backend at
-# import, before a user (or the CLI) could still set XLA_FLAGS for host devices
+# NumPy, not jnp: a module-level jnp array would start the backend at import, before a user
+# (or the CLI) could still set XLA_FLAGS for host devices; float32 (exact for 0 and 1), so it
+# never promotes a float32 computation
+E_Z = np.array([0.0, 0.0, 1.0], np.float32)
 
 
 def sprung_rotation_world(roll, pitch, yaw):

@@ -273,6 +273,9 @@ class TruckParams(eqx.Module):
     def with_values(self, names: Sequence[str], values) -> "TruckParams":
         """A copy with `names[i]` set to `values[i]`; traceable, so `jax.vmap` over rows of
         `values` gives a batch of parameter sets."""
+        if len(values) != len(names):
+            raise ParameterError(f"with_values: {len(values)} values for {len(names)} names "
+                                 f"{tuple(names)}")
         p = self
         for i, name in enumerate(names):
             p = p.set(name, values[i])

@@ -325,8 +325,9 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
                                constrained_layout=True, squeeze=False)
         for a, e in zip(ax[0], eps):
             p = "beyond_" + _eps_key(e)
-            r = arrays[p + "mc_risk"] * unit_scale
-            r = r[np.isfinite(r)]
+            raw = arrays[p + "mc_risk"] * unit_scale
+            worst100 = np.nanmax(raw[:100])
+            r = raw[np.isfinite(raw)]
             a.hist(r, bins=60, color="0.75", density=True, label=f"Monte Carlo ({len(r)})")
             top = a.get_ylim()[1]
             rows = [("Monte Carlo", np.mean(r), np.std(r), "k"),
@@ -338,8 +339,8 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
                 y = top * (0.92 - 0.08 * k)
                 a.errorbar(float(m), y, xerr=float(s), fmt="o", color=c, capsize=3,
                            label=f"{name}: {float(m):.2f} +- {float(s):.2f}")
-            a.axvline(np.max(r[:100]), color="C2", ls="--", lw=1,
-                      label=f"worst of 100 samples {np.max(r[:100]):.2f}")
+            a.axvline(worst100, color="C2", ls="--", lw=1,
+                      label=f"worst of the first 100 samples {worst100:.2f}")
             wr = float(arrays[p + "worst_risk"]) * unit_scale
             a.axvline(wr, color="C3", lw=1.2, label=f"worst case found {wr:.2f}")
             a.set(xlabel=f"{risk_label} [{unit}]", ylabel="density",

@@ -57,6 +57,8 @@ class Propagation(eqx.Module):
     - `mean`, `std` `(W, T, n)` of the states; `cov` `(W, T, n, n)` (None for `monte_carlo`);
     - `risk_mean`, `risk_std` `(W,)`; `risk_samples` `(W, N)` (Monte Carlo only, NaN where a
       sample failed);
+    - `failed` `(W,)`: models whose solve failed, left out of the statistics (Monte Carlo;
+      the other methods raise instead);
     - `method`: "monte-carlo", "linearised" or "unscented"; `runs`: rollouts per window.
     """
 
@@ -68,8 +70,25 @@ class Propagation(eqx.Module):
     risk_mean: np.ndarray
     risk_std: np.ndarray
     risk_samples: np.ndarray | None
+    failed: np.ndarray
     method: str = eqx.field(static=True)
     runs: int = eqx.field(static=True)
+
+
+def _same_truck(protocol: Protocol, dist: AbstractDistribution):
+    """The unsampled parameters come from `protocol.params`: the distribution must be built on
+    the same set, or its models would describe another truck."""
+    same = jax.tree.structure(protocol.params) == jax.tree.structure(dist.params) and all(
+        np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
+        zip(jax.tree.leaves(protocol.params), jax.tree.leaves(dist.params)))
+    if not same:
+        raise ValueError("the distribution is built on other parameters than the protocol's "
+                         "nominal run: build both from the same TruckParams")
+
+
+def _solve_options(solve):
+    # forward mode for jacfwd; a failed solve returns (non-finite values) instead of raising
+    return {"adjoint": dfx.ForwardMode(), "throw": False, **solve}
 
 
 def _windows(protocol: Protocol, windows) -> np.ndarray:
@@ -108,7 +127,11 @@ def monte_carlo(protocol: Protocol, dist: AbstractDistribution, risk, *, n: int 
                 chunk_size: int = 512, progress: bool = False, devices: Sequence | None = None,
                 **solve) -> Propagation:
     """Sample mean and standard deviation over `n` models drawn from `dist` (failed samples
-    left out), and every sample's `risk`."""
+    left out and counted in `failed`), and every sample's `risk`. Keeps every prediction until
+    the moments are taken: W n T n_states floats (190 MB for one IC window and n = 10 000)."""
+    _same_truck(protocol, dist)
+    if n < 1:
+        raise ValueError(f"monte_carlo: n (samples) must be >= 1, got {n}")
     w = _windows(protocol, windows)
     key = jax.random.key(seed) if key is None else key
     theta = dist.sample_values(key, n)
@@ -119,7 +142,7 @@ def monte_carlo(protocol: Protocol, dist: AbstractDistribution, risk, *, n: int 
         rm, rs = np.nanmean(r, axis=1), np.nanstd(r, axis=1)
     return Propagation(windows=w, t=np.asarray(protocol.t), mean=mean, std=std, cov=None,
                        risk_mean=rm, risk_std=rs, risk_samples=np.where(ok, r, np.nan),
-                       method="monte-carlo", runs=n)
+                       failed=(~ok).sum(axis=1), method="monte-carlo", runs=n)
 
 
 @eqx.filter_jit
@@ -140,17 +163,21 @@ def linearised(protocol: Protocol, dist: AbstractDistribution, risk, *, windows=
     sensitivities dx/dtheta at the distribution's mean (one forward-mode pass per window,
     tangents batched over the P parameters); the risk's mean and standard deviation the same
     way from its gradient."""
+    _same_truck(protocol, dist)
     w = _windows(protocol, windows)
     mu, S = dist.mean(), dist.covariance()
-    solve = {"adjoint": dfx.ForwardMode(), **solve}
-    (Jx, Jr), (x, r) = _jacobians(protocol, dist.names, risk, jnp.asarray(w), mu, solve)
+    (Jx, Jr), (x, r) = _jacobians(protocol, dist.names, risk, jnp.asarray(w), mu,
+                                  _solve_options(solve))
+    bad = ~np.asarray(jnp.isfinite(r) & jnp.all(jnp.isfinite(Jr), axis=-1))
+    if bad.any():
+        raise RuntimeError(f"linearised: the solve at the mean failed in windows {w[bad]}")
     cov = jnp.einsum("wtip,pq,wtjq->wtij", Jx, S, Jx)
     r_std = jnp.sqrt(jnp.einsum("wp,pq,wq->w", Jr, S, Jr))
     std = jnp.sqrt(jnp.diagonal(cov, axis1=-2, axis2=-1))
     return Propagation(windows=w, t=np.asarray(protocol.t), mean=np.asarray(x),
                        std=np.asarray(std), cov=np.asarray(cov), risk_mean=np.asarray(r),
-                       risk_std=np.asarray(r_std), risk_samples=None, method="linearised",
-                       runs=1)
+                       risk_std=np.asarray(r_std), risk_samples=None,
+                       failed=np.zeros(len(w), int), method="linearised", runs=1)
 
 
 def unscented(protocol: Protocol, dist: AbstractDistribution, risk, *, windows=None,
@@ -160,9 +187,16 @@ def unscented(protocol: Protocol, dist: AbstractDistribution, risk, *, windows=N
     `kappa`) predicted in every window; weighted mean, and covariance about the centre point,
     sum_i>0 w_i (y_i - y_0)(y_i - y_0)^T, which stays positive semidefinite when the centre
     weight is negative (as it is for kappa < 0), and is exact for a linear response."""
+    _same_truck(protocol, dist)
     w = _windows(protocol, windows)
     points, wts = sigma_points(dist, kappa)
     x, r, status = _run(protocol, dist, risk, w, points, 512, False, devices, solve)
+    if (status != 0).any():
+        from .ensemble import STATUS
+
+        bad = {int(j): STATUS[int(status[i, j])] for i, j in zip(*np.nonzero(status))}
+        raise RuntimeError(f"unscented: sigma points failed (point: why): {bad}; a smaller "
+                           f"spread or another kappa keeps them in range")
     wts = np.asarray(wts)
     mean = np.einsum("i,wi...->w...", wts, x)
     dx = x[:, 1:] - x[:, :1]
@@ -171,7 +205,8 @@ def unscented(protocol: Protocol, dist: AbstractDistribution, risk, *, windows=N
     return Propagation(windows=w, t=np.asarray(protocol.t), mean=mean,
                        std=np.sqrt(np.diagonal(cov, axis1=-2, axis2=-1)), cov=cov,
                        risk_mean=r @ wts, risk_std=np.sqrt(dr ** 2 @ wts[1:]),
-                       risk_samples=None, method="unscented", runs=len(wts))
+                       risk_samples=None, failed=np.zeros(len(w), int), method="unscented",
+                       runs=len(wts))
 
 
 class WorstCase(eqx.Module):
@@ -208,8 +243,12 @@ def _ascent(protocol, names, risk, w, mid, half, u0, learning_rate, steps, solve
             better = ok & (r > best_r)
             best_r, best_u = jnp.where(better, r, best_r), jnp.where(better, u, best_u)
             upd, new_state = optimiser.update(-jnp.where(ok, g, 0.0), state, u)
-            u = jnp.clip(optax.apply_updates(u, upd), -1.0, 1.0)  # the projection onto the box
-            return (u, new_state, best_r, best_u), r
+            new_u = jnp.clip(optax.apply_updates(u, upd), -1.0, 1.0)  # projection onto the box
+            # a failed solve: stay, with the optimiser's state as it was, and halve the step
+            # by shrinking the update towards the last good point (next iteration)
+            u = jnp.where(ok, new_u, u + 0.5 * (best_u - u))
+            state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new_state, state)
+            return (u, state, best_r, best_u), r
 
         init = (u, state, jnp.array(-jnp.inf, u.dtype), u)
         (u, _, best_r, best_u), hist = jax.lax.scan(step, init, None, length=steps)
@@ -235,8 +274,9 @@ def worst_case(protocol: Protocol, box: Uniform, risk, *, windows=None, starts: 
     `learning_rate` [1/step in u] on the forward-mode gradient, each followed by the projection
     (clipping) onto the box, from the nominal values and from `starts - 1` uniform random points
     drawn with `key` (default `jax.random.key(seed)`; give a key independent of any Monte Carlo
-    the result is compared with). The best risk seen along every path is kept; a step whose
-    solve failed is skipped.
+    the result is compared with); the nominal start is projected onto the box if it lies
+    outside. The best risk seen along every path is kept; after a step whose solve failed the
+    path steps back halfway towards its best point, the optimiser's state unchanged.
     """
     if not isinstance(box, Uniform):
         raise TypeError("worst_case searches the box of a Uniform distribution")
@@ -245,13 +285,13 @@ def worst_case(protocol: Protocol, box: Uniform, risk, *, windows=None, starts: 
     w = _windows(protocol, windows)
     lo, hi = box.bounds()
     mid, half = (lo + hi) / 2, (hi - lo) / 2
+    _same_truck(protocol, box)
     key = jax.random.key(seed) if key is None else key
-    u_nom = (protocol.params.values(box.names) - mid) / half
+    u_nom = jnp.clip((protocol.params.values(box.names) - mid) / half, -1.0, 1.0)
     u0 = jnp.concatenate([u_nom[None], jax.random.uniform(key, (starts - 1, mid.shape[0]),
                                                           mid.dtype, -1.0, 1.0)])
-    solve = {"adjoint": dfx.ForwardMode(), **solve}
     r, values, hist = _ascent(protocol, box.names, risk, jnp.asarray(w), mid, half, u0,
-                              jnp.asarray(learning_rate, mid.dtype), steps, solve)
+                              jnp.asarray(learning_rate, mid.dtype), steps, _solve_options(solve))
     return WorstCase(windows=w, values=np.asarray(values), risk=np.asarray(r),
                      history=np.asarray(hist), starts=np.asarray(mid + half * u0),
                      names=box.names)

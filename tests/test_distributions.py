@@ -88,6 +88,12 @@ def test_bad_distributions_name_the_parameter():
         MultivariateNormal(P, ("trailer.m", "trailer.h"), [3.2e4, 1.95], [[1.0, 2.0], [2.0, 1.0]])
     with pytest.raises(jt.ParameterError, match="twice"):
         Normal.relative(P, ("trailer.m", "trailer.m"), 0.1)
+    with pytest.raises(jt.ParameterError, match=r"std must be > 0 .*trailer.h = 0.0 \[m\]"):
+        Normal(P, ("trailer.m", "trailer.h"), [3.2e4, 1.95], [100.0, 0.0])
+    with pytest.raises(jt.ParameterError, match=r"\(0, 1\)"):
+        Uniform.relative(P, ("trailer.m",), 1.0)
+    with pytest.raises(jt.ParameterError, match="2 values for 1 names"):
+        P.with_values(("trailer.m",), np.array([1.0, 2.0]))
 
 
 @pytest.mark.parametrize("dist", [Uniform.relative(P, PAPER_PARAMETERS, 0.1),

@@ -35,8 +35,9 @@ def ot_protocol():
 def _lateral(protocol, x):
     """Lateral deviation of the trailer CoG from the path, for states (..., n)."""
     path = protocol.scenario.path
-    _, lat = jax.vmap(path.project)(jnp.asarray(x[..., 4]).ravel(),
-                                    jnp.asarray(x[..., 5]).ravel())
+    ix, iy = (protocol.state_names.index(s) for s in ("x_s", "y_s"))
+    _, lat = jax.vmap(path.project)(jnp.asarray(x[..., ix]).ravel(),
+                                    jnp.asarray(x[..., iy]).ravel())
     return np.asarray(lat).reshape(x.shape[:-1])
 
 
@@ -98,7 +99,8 @@ def test_papers_findings_on_the_increasing_curve(ic_protocol, ic):
     # the last window ends at the end of the curve (the run ends there); README: 1.1 m here
     assert 0.25 < dev[-1] < 2.5, dev
     roll = np.degrees(np.abs(pred.state("roll_s")).max(axis=(0, 2)))  # per model
-    assert (roll > 4.0).any() and np.degrees(np.abs(pred.nominal[..., 15]).max()) < 4.0
+    i = ic_protocol.state_names.index("roll_s")
+    assert (roll > 4.0).any() and np.degrees(np.abs(pred.nominal[..., i]).max()) < 4.0
 
 
 def test_overtake_spreads_less_than_the_increasing_curve(ic_protocol, ic, ot_protocol):
@@ -151,6 +153,12 @@ def test_failed_members_are_flagged_and_leave_the_others_bit_identical(ic_protoc
 def test_rollout_rejects_an_unbatched_parameter_set(ic_protocol):
     with pytest.raises(ValueError, match="leading sample axis"):
         rollout(ic_protocol.model, ic_protocol.scenario, P)
+    pr = ic_protocol
+    params, x0, ts = _window_batch(pr, 10, np.full((4, 6), np.nan))
+    with pytest.raises(ValueError, match="every sample's parameters are out of range"):
+        rollout(pr.model, pr.scenario, params, x0=x0, ts=ts, controller=pr.replay)
+    with pytest.raises(ValueError, match="chunk_size"):
+        rollout(pr.model, pr.scenario, params, x0=x0, ts=ts, chunk_size=0)
 
 
 def test_protocol_rejects_bad_windows():

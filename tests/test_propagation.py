@@ -36,7 +36,8 @@ def test_the_window_is_the_critical_one(ic_protocol):
     from jaxtruck.ensemble import predict
 
     nominal = predict(ic_protocol, Uniform.relative(P, PAPER_PARAMETERS, 0.05), n=1).nominal
-    assert int(np.argmax(np.abs(nominal[..., 15]).max(axis=1))) == WINDOW
+    roll = ic_protocol.state_names.index("roll_s")
+    assert int(np.argmax(np.abs(nominal[..., roll]).max(axis=1))) == WINDOW
 
 
 @pytest.mark.parametrize("method", [linearised, unscented])
@@ -44,7 +45,8 @@ def test_propagation_matches_monte_carlo_at_5_percent(ic_protocol, box, mc, meth
     res = method(ic_protocol, box, PeakRoll(), windows=[WINDOW])
     assert np.isnan(mc.risk_samples).sum() == 0
     m, s = mc.risk_mean[0], mc.risk_std[0]
-    assert abs(res.risk_mean[0] / m - 1) < 0.10, (res.risk_mean, m)
+    assert abs(res.risk_mean[0] / m - 1) < 0.10, (res.risk_mean, m)  # the issue's bound
+    assert abs(res.risk_mean[0] - m) < 0.1 * s, (res.risk_mean, m, s)  # and one that can fail
     assert abs(res.risk_std[0] / s - 1) < 0.10, (res.risk_std, s)
     # the states' standard deviation too, where the spread is well above round-off
     big = mc.std[0] > 1e-3 * np.abs(mc.std[0]).max(axis=0)
@@ -87,3 +89,20 @@ def test_a_kinked_risk_defeats_linearisation_but_not_sigma_points(ic_protocol):
 def test_worst_case_needs_a_box(ic_protocol):
     with pytest.raises(TypeError, match="Uniform"):
         worst_case(ic_protocol, Normal.relative(P, ("trailer.m",), 0.1), PeakRoll())
+
+
+def test_methods_refuse_a_distribution_of_another_truck(ic_protocol):
+    other = Uniform.relative(P.set("tractor.m", 9000.0), ("trailer.m",), 0.05)
+    for method in (linearised, unscented, monte_carlo, worst_case):
+        with pytest.raises(ValueError, match="other parameters"):
+            method(ic_protocol, other, PeakRoll(), windows=[WINDOW])
+
+
+def test_a_failing_sigma_point_is_reported(ic_protocol):
+    """LogNormal sigma points are symmetric: at a large spread the lower ones go negative and
+    are out of range; the transform says so instead of returning NaN statistics."""
+    from jaxtruck.distributions import LogNormal
+
+    with pytest.raises(RuntimeError, match="sigma points failed"):
+        unscented(ic_protocol, LogNormal.relative(P, ("axles.trailer.sigma",), 1.5),
+                  PeakRoll(), windows=[WINDOW])
