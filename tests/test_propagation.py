@@ -106,3 +106,12 @@ def test_a_failing_sigma_point_is_reported(ic_protocol):
     with pytest.raises(RuntimeError, match="sigma points failed"):
         unscented(ic_protocol, LogNormal.relative(P, ("axles.trailer.sigma",), 1.5),
                   PeakRoll(), windows=[WINDOW])
+
+
+@pytest.mark.slow
+def test_worst_case_of_the_lateral_deviation(ic_protocol):
+    box = Uniform.relative(P, PAPER_PARAMETERS, 0.15)
+    risk = PeakLateral(ic_protocol.scenario.path)
+    mc = monte_carlo(ic_protocol, box, risk, n=100, seed=0, windows=[WINDOW])
+    wc = worst_case(ic_protocol, box, risk, windows=[WINDOW], starts=3, steps=12, seed=99)
+    assert wc.risk[0] >= np.nanmax(mc.risk_samples[0])
