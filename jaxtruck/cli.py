@@ -91,6 +91,19 @@ def _cmd_simulate(args):
     return 0 if ok else 1
 
 
+def _save_figures(directory, figs: dict):
+    """Write each figure of `figs` as `<directory>/<name>.png` (atomically)."""
+    from pathlib import Path
+
+    from .io import save_figure
+
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, fig in figs.items():
+        save_figure(fig, out / f"{name}.png")
+    print(f"wrote {len(figs)} figures to {out}/")
+
+
 def _versions():
     import diffrax
     import jax
@@ -101,12 +114,11 @@ def _versions():
 
 
 def _cmd_sensitivity(args):
-    from pathlib import Path
 
     import jax
     import numpy as np
 
-    from .io import params_to_toml, save_figure, save_npz
+    from .io import params_to_toml, save_npz
     from .scenarios import get_scenario
     from .sensitivity import importance, sensitivities, speed_steer_sweep
 
@@ -172,8 +184,6 @@ def _cmd_sensitivity(args):
     if args.plot:
         from . import plotting as pl
 
-        out = Path(args.plot)
-        out.mkdir(parents=True, exist_ok=True)
         figs = {}
         has = set(wrt)
         if "axles.trailer.C_alpha" in has:
@@ -197,9 +207,7 @@ def _cmd_sensitivity(args):
             figs["sweep_x_t_over_y_t"] = pl.plot_sweep(
                 arrays["sweep_speeds_kmh"], arrays["sweep_steer_deg"],
                 arrays["sweep_ratio_x_t_y_t"], arrays["sweep_lift_off"])
-        for name, fig in figs.items():
-            save_figure(fig, out / f"{name}.png")
-        print(f"wrote {len(figs)} figures to {out}/")
+        _save_figures(args.plot, figs)
     return 0
 
 
@@ -225,15 +233,14 @@ def prediction_arrays(pred, prefix: str, states) -> dict:
 
 
 def _cmd_predict(args):
-    from pathlib import Path
 
     import jax
     import numpy as np
 
     from .distributions import Uniform
     from .ensemble import STATUS, make_protocol, predict
-    from .io import params_to_toml, save_figure, save_npz
-    from .plotting import _eps_key
+    from .io import params_to_toml, save_npz
+    from .plotting import eps_prefix
     from .scenarios import get_scenario
 
     params = _params(args)
@@ -245,7 +252,7 @@ def _cmd_predict(args):
         print(f"jaxtruck: error: --eps values must lie in (0, 1) (fractions), got {args.eps}",
               file=sys.stderr)
         return 2
-    if len({_eps_key(e) for e in eps_list}) != len(eps_list):
+    if len({eps_prefix(e) for e in eps_list}) != len(eps_list):
         print(f"jaxtruck: error: --eps names a value twice: {args.eps}", file=sys.stderr)
         return 2
     for flag, v in (("--samples", args.samples), ("--mc-samples", args.mc_samples),
@@ -295,7 +302,7 @@ def _cmd_predict(args):
         if "nominal_x_s" not in arrays:
             for i, name in enumerate(names):
                 arrays[f"nominal_{name}"] = pred.nominal[..., i]
-        arrays.update(prediction_arrays(pred, _eps_key(eps), states))
+        arrays.update(prediction_arrays(pred, eps_prefix(eps), states))
         roll = np.degrees(np.nanmax(np.abs(pred.state("roll_s")), axis=2))  # (W, N)
         failed = {STATUS[c]: int((pred.status == c).sum()) for c in np.unique(pred.status)
                   if c}
@@ -332,8 +339,6 @@ def _cmd_predict(args):
     if args.plot:
         from .plotting import plot_prediction, plot_propagation
 
-        out = Path(args.plot)
-        out.mkdir(parents=True, exist_ok=True)
         figs = {}
         if {"x_s", "y_s", "roll_s"} <= set(states):
             tag = {"increasing-curve": "fig5_ic", "overtake": "fig6_ot"}.get(scenario.name,
@@ -345,9 +350,7 @@ def _cmd_predict(args):
             figs[f"{scenario.name}_propagation"] = plot_propagation(
                 arrays, title=f"{scenario.name}, window at {float(arrays['beyond_t0']):g} s: "
                               f"sampling vs propagation vs worst case")
-        for name, fig in figs.items():
-            save_figure(fig, out / f"{name}.png")
-        print(f"wrote {len(figs)} figures to {out}/")
+        _save_figures(args.plot, figs)
     return 0
 
 
@@ -358,7 +361,7 @@ def _beyond(args, protocol, params, wrt, eps_list, timings, arrays):
     import numpy as np
 
     from .distributions import Uniform
-    from .plotting import _eps_key
+    from .plotting import eps_prefix
     from .propagation import PeakRoll, linearised, monte_carlo, unscented, worst_case
 
     w = int(np.argmax(np.abs(arrays["nominal_roll_s"]).max(axis=1)))
@@ -368,7 +371,7 @@ def _beyond(args, protocol, params, wrt, eps_list, timings, arrays):
           f"|trailer roll| [deg]")
     for eps in eps_list:
         dist = Uniform.relative(params, wrt, eps)
-        p = "beyond_" + _eps_key(eps)
+        p = "beyond_" + eps_prefix(eps)
         t0 = time.perf_counter()
         mc = monte_carlo(protocol, dist, risk, n=args.mc_samples, seed=args.seed,
                          windows=[w], rtol=args.rtol, atol=args.atol)

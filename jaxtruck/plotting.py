@@ -244,7 +244,8 @@ def plot_sweep(speeds_kmh, steer_deg, ratio, lift_off, title: str = ""):
 _EPS_COLORS = ("C0", "C1", "C3", "C2", "C4")
 
 
-def _eps_key(eps) -> str:
+def eps_prefix(eps) -> str:
+    """The npz key prefix of one eps in `jaxtruck predict`'s layout: `eps0.05_`, `eps0.1_`."""
     return f"eps{float(eps):g}_"
 
 
@@ -265,7 +266,7 @@ def plot_prediction(arrays, title: str = "", zoom: bool = True, zoom_half_width:
             if "path_x" in arrays:
                 a.plot(arrays["path_x"], arrays["path_y"], "k--", lw=0.7, label="path")
         for k, e in reversed(list(enumerate(eps))):  # widest envelope drawn first
-            p = _eps_key(e)
+            p = eps_prefix(e)
             xs, ys = arrays[p + "x_s"], arrays[p + "y_s"]
             segs = np.stack([xs, ys], axis=-1).reshape(-1, xs.shape[-1], 2)
             segs = segs[np.isfinite(segs).all(axis=(1, 2))]
@@ -324,7 +325,7 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
         fig, ax = plt.subplots(1, len(eps), figsize=(4.2 * len(eps), 3.6),
                                constrained_layout=True, squeeze=False)
         for a, e in zip(ax[0], eps):
-            p = "beyond_" + _eps_key(e)
+            p = "beyond_" + eps_prefix(e)
             raw = arrays[p + "mc_risk"] * unit_scale
             worst100 = np.nanmax(raw[:100])
             r = raw[np.isfinite(raw)]
