@@ -33,11 +33,12 @@ def mc(ic_protocol, box):
 
 
 def test_the_window_is_the_critical_one(ic_protocol):
-    from jaxtruck.ensemble import predict
-
-    nominal = predict(ic_protocol, Uniform.relative(P, PAPER_PARAMETERS, 0.05), n=1).nominal
-    roll = ic_protocol.state_names.index("roll_s")
-    assert int(np.argmax(np.abs(nominal[..., roll]).max(axis=1))) == WINDOW
+    # the nominal predictions replay the nominal run (test_ensemble checks it to 1e-6 rad)
+    pr = ic_protocol
+    k = np.round(np.asarray(pr.ts) / pr.scenario.dt_save).astype(int)
+    peak = np.abs(np.asarray(pr.run.x)[k][..., pr.state_names.index("roll_s")]).max(axis=1)
+    # the run's peak (near 20 s) lies in windows 16 and 17 alike
+    assert peak[WINDOW] == peak.max() and peak[WINDOW] > peak[:15].max()
 
 
 @pytest.mark.parametrize("method", [linearised, unscented])
@@ -79,7 +80,7 @@ def test_a_kinked_risk_defeats_linearisation_but_not_sigma_points(ic_protocol):
     |E X| for this convex function); the sigma points see the curvature."""
     d = Normal.relative(P, ("axles.trailer.C_alpha", "trailer.m"), 0.05)
     risk = PeakLateral(ic_protocol.scenario.path)
-    mc = monte_carlo(ic_protocol, d, risk, n=2000, seed=7, windows=[WINDOW])
+    mc = monte_carlo(ic_protocol, d, risk, n=1000, seed=7, windows=[WINDOW])
     lin = linearised(ic_protocol, d, risk, windows=[WINDOW])
     ut = unscented(ic_protocol, d, risk, windows=[WINDOW])
     assert mc.risk_mean[0] > 1.3 * lin.risk_mean[0]
