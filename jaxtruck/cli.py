@@ -374,7 +374,7 @@ def _beyond(args, protocol, params, wrt, eps_list, timings, arrays):
         p = "beyond_" + eps_prefix(eps)
         t0 = time.perf_counter()
         mc = monte_carlo(protocol, dist, risk, n=args.mc_samples, seed=args.seed,
-                         windows=[w], rtol=args.rtol, atol=args.atol)
+                         windows=[w], states=False, rtol=args.rtol, atol=args.atol)
         t1 = time.perf_counter()
         lin = linearised(protocol, dist, risk, windows=[w], rtol=args.rtol, atol=args.atol)
         ut = unscented(protocol, dist, risk, windows=[w], rtol=args.rtol, atol=args.atol)

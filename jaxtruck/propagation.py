@@ -54,7 +54,8 @@ class Propagation(eqx.Module):
     """Mean and spread of the predicted states and of a risk, per window.
 
     - `windows` `(W,)` the window indices; `t` `(T,)` [s] time within a window;
-    - `mean`, `std` `(W, T, n)` of the states; `cov` `(W, T, n, n)` (None for `monte_carlo`);
+    - `mean`, `std` `(W, T, n)` of the states (None for `monte_carlo(..., states=False)`);
+      `cov` `(W, T, n, n)` (None for `monte_carlo`);
     - `risk_mean`, `risk_std` `(W,)`; `risk_samples` `(W, N)` (Monte Carlo only, NaN where a
       sample failed);
     - `failed` `(W,)`: models whose solve failed, left out of the statistics (Monte Carlo;
@@ -64,8 +65,8 @@ class Propagation(eqx.Module):
 
     windows: np.ndarray
     t: np.ndarray
-    mean: np.ndarray
-    std: np.ndarray
+    mean: np.ndarray | None
+    std: np.ndarray | None
     cov: np.ndarray | None
     risk_mean: np.ndarray
     risk_std: np.ndarray
@@ -101,44 +102,47 @@ def _windows(protocol: Protocol, windows) -> np.ndarray:
 
 class _StatesAndRisk(eqx.Module):
     risk: eqx.Module
+    states: bool = eqx.field(static=True, default=True)
 
     def __call__(self, traj, params):
-        return traj.x, self.risk(traj, params)
+        return (traj.x if self.states else None), self.risk(traj, params)
 
 
-def _run(protocol, dist, risk, w, theta, chunk_size, progress, devices, solve):
-    """(states (W, N, T, n), risk (W, N), status (W, N)) of the values `theta` (N, P) in the
-    windows `w`."""
+def _run(protocol, dist, risk, w, theta, chunk_size, progress, devices, solve, states=True):
+    """(states (W, N, T, n) or None, risk (W, N), status (W, N)) of the values `theta` (N, P)
+    in the windows `w`."""
     W, N = len(w), theta.shape[0]
     th = jnp.broadcast_to(theta, (W, N, theta.shape[1])).reshape(W * N, -1)
     params = parameter_sets(protocol.params, dist.names, th)
     ens = rollout(protocol.model, protocol.scenario, params,
                   x0=np.repeat(np.asarray(protocol.x0)[w], N, axis=0),
                   ts=np.repeat(np.asarray(protocol.ts)[w], N, axis=0),
-                  controller=protocol.replay, summary=_StatesAndRisk(risk),
+                  controller=protocol.replay, summary=_StatesAndRisk(risk, states),
                   chunk_size=chunk_size, progress=progress, devices=devices, **solve)
     x, r = ens.trajectory
-    return (np.asarray(x).reshape(W, N, *x.shape[1:]), np.asarray(r).reshape(W, N),
-            np.asarray(ens.status).reshape(W, N))
+    x = None if x is None else np.asarray(x).reshape(W, N, *x.shape[1:])
+    return x, np.asarray(r).reshape(W, N), np.asarray(ens.status).reshape(W, N)
 
 
 def monte_carlo(protocol: Protocol, dist: AbstractDistribution, risk, *, n: int = 10_000,
                 key: jax.Array | None = None, seed: int = 0, windows=None,
                 chunk_size: int = 512, progress: bool = False, devices: Sequence | None = None,
-                **solve) -> Propagation:
+                states: bool = True, **solve) -> Propagation:
     """Sample mean and standard deviation over `n` models drawn from `dist` (failed samples
-    left out and counted in `failed`), and every sample's `risk`. Keeps every prediction until
-    the moments are taken: W n T n_states floats (190 MB for one IC window and n = 10 000)."""
+    left out and counted in `failed`), and every sample's `risk`. With `states` it keeps every
+    prediction until the moments are taken: W n T n_states floats (190 MB for one IC window
+    and n = 10 000); `states=False` keeps only the risks (`mean` and `std` are then None)."""
     _same_truck(protocol, dist)
     if n < 1:
         raise ValueError(f"monte_carlo: n (samples) must be >= 1, got {n}")
     w = _windows(protocol, windows)
     key = jax.random.key(seed) if key is None else key
     theta = dist.sample_values(key, n)
-    x, r, status = _run(protocol, dist, risk, w, theta, chunk_size, progress, devices, solve)
+    x, r, status = _run(protocol, dist, risk, w, theta, chunk_size, progress, devices, solve,
+                        states)
     ok = status == 0
     with np.errstate(all="ignore"):
-        mean, std = np.nanmean(x, axis=1), np.nanstd(x, axis=1)
+        mean, std = (None, None) if x is None else (np.nanmean(x, axis=1), np.nanstd(x, axis=1))
         rm, rs = np.nanmean(r, axis=1), np.nanstd(r, axis=1)
     return Propagation(windows=w, t=np.asarray(protocol.t), mean=mean, std=std, cov=None,
                        risk_mean=rm, risk_std=rs, risk_samples=np.where(ok, r, np.nan),

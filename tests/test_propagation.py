@@ -70,7 +70,8 @@ def test_worst_case_is_at_least_the_worst_of_the_samples(ic_protocol, box, mc):
     # the reported risk is the risk of the reported values (an independent rollout)
     again = monte_carlo(ic_protocol, Uniform(P, PAPER_PARAMETERS, wc.values[0] * (1 - 1e-12),
                                              wc.values[0] * (1 + 1e-12)),
-                        PeakRoll(), n=1, windows=[WINDOW])
+                        PeakRoll(), n=1, windows=[WINDOW], states=False)
+    assert again.mean is None
     np.testing.assert_allclose(again.risk_mean[0], wc.risk[0], rtol=1e-6)
 
 
