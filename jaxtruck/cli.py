@@ -397,7 +397,8 @@ def _beyond(args, protocol, params, wrt, eps_list, timings, arrays):
               f"{deg(lin.risk_std[0]):.3f} ({100 * (lin.risk_mean[0] / m - 1):+.1f} %, "
               f"{100 * (lin.risk_std[0] / s - 1):+.1f} %); unscented {deg(ut.risk_mean[0]):.3f} "
               f"+- {deg(ut.risk_std[0]):.3f} ({100 * (ut.risk_mean[0] / m - 1):+.1f} %, "
-              f"{100 * (ut.risk_std[0] / s - 1):+.1f} %); worst of 100 samples "
+              f"{100 * (ut.risk_std[0] / s - 1):+.1f} %); worst of the first "
+              f"{min(100, args.mc_samples)} samples "
               f"{deg(np.nanmax(mc.risk_samples[0, :100])):.3f}, worst case found "
               f"{deg(wc.risk[0]):.3f}")
     return out

@@ -341,7 +341,7 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
                 a.errorbar(float(m), y, xerr=float(s), fmt="o", color=c, capsize=3,
                            label=f"{name}: {float(m):.2f} +- {float(s):.2f}")
             a.axvline(worst100, color="C2", ls="--", lw=1,
-                      label=f"worst of the first 100 samples {worst100:.2f}")
+                      label=f"worst of the first {min(100, len(raw))} samples {worst100:.2f}")
             wr = float(arrays[p + "worst_risk"]) * unit_scale
             a.axvline(wr, color="C3", lw=1.2, label=f"worst case found {wr:.2f}")
             a.set(xlabel=f"{risk_label} [{unit}]", ylabel="density",
