@@ -205,7 +205,11 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     # hold the batch to max_steps), and are masked after
     params = jax.device_get(params)
     valid = np.asarray(_valid(params))
-    if valid.any() and not valid.all():
+    if not valid.any():  # nothing to run
+        raise ValueError("rollout: every sample's parameters are out of range (non-finite, or "
+                         "violating TruckParams.validate's rules); TruckParams.validate() on one "
+                         "of them names the parameter")
+    if not valid.all():
         first = int(np.argmax(valid))
         params = jax.tree.map(
             lambda a: np.where(valid.reshape((-1,) + (1,) * (a.ndim - 1)), a, a[first]), params)
@@ -219,10 +223,6 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     mesh = _mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
-    if not valid.any():  # nothing to run
-        raise ValueError("rollout: every sample's parameters are out of range (non-finite, or "
-                         "violating TruckParams.validate's rules); TruckParams.validate() on one "
-                         "of them names the parameter")
     batch = (params, valid, x0, ts)
     bar = _Progress(n, progress)
     parts = []
@@ -269,6 +269,38 @@ class Protocol(eqx.Module):
     @property
     def state_names(self) -> tuple[str, ...]:
         return self.run.state_names
+
+    def windows(self, windows=None) -> np.ndarray:
+        """`windows` (indices, negative from the end; default all) as checked indices."""
+        W = self.t0.shape[0]
+        w = np.arange(W) if windows is None else np.atleast_1d(np.asarray(windows, int))
+        if w.size == 0 or w.min() < -W or w.max() >= W:
+            raise ValueError(f"windows must be indices into the {W} windows, got {windows}")
+        return w % W
+
+    def check(self, dist: AbstractDistribution):
+        """The unsampled parameters come from `self.params`: `dist` must be built on the same
+        set, or its models would describe another truck."""
+        same = jax.tree.structure(self.params) == jax.tree.structure(dist.params) and all(
+            np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
+            zip(jax.tree.leaves(self.params), jax.tree.leaves(dist.params)))
+        if not same:
+            raise ValueError("the distribution is built on other parameters than the "
+                             "protocol's nominal run: build both from the same TruckParams")
+
+    def run_models(self, names: Sequence[str], values, windows: np.ndarray, *, summary,
+                   **kwargs):
+        """The models `values` `(N, P)` (of the parameters `names`) in the windows `windows`,
+        one `rollout` of W N members; returns `(summary tree (W, N, ...), status (W, N))`.
+        `kwargs` go to `rollout` (chunking, devices, solver)."""
+        W, N = len(windows), values.shape[0]
+        theta = jnp.broadcast_to(values, (W, N, values.shape[1])).reshape(W * N, -1)
+        ens = rollout(self.model, self.scenario, parameter_sets(self.params, names, theta),
+                      x0=np.repeat(np.asarray(self.x0)[windows], N, axis=0),
+                      ts=np.repeat(np.asarray(self.ts)[windows], N, axis=0),
+                      controller=self.replay, summary=summary, **kwargs)
+        out = jax.tree.map(lambda a: np.asarray(a).reshape(W, N, *a.shape[1:]), ens.trajectory)
+        return out, np.asarray(ens.status).reshape(W, N)
 
     def simulate_window(self, params: TruckParams, window, **solve) -> Trajectory:
         """One prediction: `params` from the nominal state at window `window` (an index, may
@@ -390,19 +422,11 @@ def predict(protocol: Protocol, distribution: AbstractDistribution, *, n: int = 
     if values.ndim != 2 or values.shape[1] != len(distribution.names):
         raise ValueError(f"predict: values must have shape (N, {len(distribution.names)}) for "
                          f"{distribution.names}, got {values.shape}")
-    n = values.shape[0]
     nominal = protocol.params.values(distribution.names)
     theta = jnp.concatenate([nominal[None], values])  # member 0: the nominal model
-    W, M = protocol.t0.shape[0], n + 1
-    theta = jnp.broadcast_to(theta, (W, M, theta.shape[1])).reshape(W * M, -1)
-    params = parameter_sets(protocol.params, distribution.names, theta)
-    x0 = jnp.repeat(protocol.x0, M, axis=0)
-    ts = jnp.repeat(protocol.ts, M, axis=0)
-    ens = rollout(protocol.model, protocol.scenario, params, x0=x0, ts=ts,
-                  controller=protocol.replay, summary=_states, chunk_size=chunk_size,
-                  progress=progress, devices=devices, **solve)
-    x = np.asarray(ens.trajectory).reshape(W, M, *ens.trajectory.shape[1:])
-    status = np.asarray(ens.status).reshape(W, M)
+    x, status = protocol.run_models(distribution.names, theta, protocol.windows(),
+                                    summary=_states, chunk_size=chunk_size, progress=progress,
+                                    devices=devices, **solve)
     lower, upper, q = envelopes(x[:, 1:], quantiles, status[:, 1:] == 0)
     return Prediction(t0=np.asarray(protocol.t0), t=np.asarray(protocol.t), x=x[:, 1:],
                       nominal=x[:, 0], status=status[:, 1:], nominal_status=status[:, 0],

@@ -24,7 +24,7 @@ import numpy as np
 import optax
 
 from .distributions import AbstractDistribution, Uniform, sigma_points
-from .ensemble import Protocol, parameter_sets, rollout
+from .ensemble import STATUS, Protocol
 from .paths import Path
 from .simulate import Trajectory
 
@@ -76,28 +76,9 @@ class Propagation(eqx.Module):
     runs: int = eqx.field(static=True)
 
 
-def _same_truck(protocol: Protocol, dist: AbstractDistribution):
-    """The unsampled parameters come from `protocol.params`: the distribution must be built on
-    the same set, or its models would describe another truck."""
-    same = jax.tree.structure(protocol.params) == jax.tree.structure(dist.params) and all(
-        np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
-        zip(jax.tree.leaves(protocol.params), jax.tree.leaves(dist.params)))
-    if not same:
-        raise ValueError("the distribution is built on other parameters than the protocol's "
-                         "nominal run: build both from the same TruckParams")
-
-
 def _solve_options(solve):
     # forward mode for jacfwd; a failed solve returns (non-finite values) instead of raising
     return {"adjoint": dfx.ForwardMode(), "throw": False, **solve}
-
-
-def _windows(protocol: Protocol, windows) -> np.ndarray:
-    W = protocol.t0.shape[0]
-    w = np.arange(W) if windows is None else np.atleast_1d(np.asarray(windows, int))
-    if w.size == 0 or w.min() < -W or w.max() >= W:
-        raise ValueError(f"windows must be indices into the {W} windows, got {windows}")
-    return w % W
 
 
 class _StatesAndRisk(eqx.Module):
@@ -108,20 +89,12 @@ class _StatesAndRisk(eqx.Module):
         return (traj.x if self.states else None), self.risk(traj, params)
 
 
-def _run(protocol, dist, risk, w, theta, chunk_size, progress, devices, solve, states=True):
+def _run(protocol, dist, risk, w, theta, states=True, **kwargs):
     """(states (W, N, T, n) or None, risk (W, N), status (W, N)) of the values `theta` (N, P)
     in the windows `w`."""
-    W, N = len(w), theta.shape[0]
-    th = jnp.broadcast_to(theta, (W, N, theta.shape[1])).reshape(W * N, -1)
-    params = parameter_sets(protocol.params, dist.names, th)
-    ens = rollout(protocol.model, protocol.scenario, params,
-                  x0=np.repeat(np.asarray(protocol.x0)[w], N, axis=0),
-                  ts=np.repeat(np.asarray(protocol.ts)[w], N, axis=0),
-                  controller=protocol.replay, summary=_StatesAndRisk(risk, states),
-                  chunk_size=chunk_size, progress=progress, devices=devices, **solve)
-    x, r = ens.trajectory
-    x = None if x is None else np.asarray(x).reshape(W, N, *x.shape[1:])
-    return x, np.asarray(r).reshape(W, N), np.asarray(ens.status).reshape(W, N)
+    (x, r), status = protocol.run_models(dist.names, theta, w,
+                                         summary=_StatesAndRisk(risk, states), **kwargs)
+    return x, r, status
 
 
 def monte_carlo(protocol: Protocol, dist: AbstractDistribution, risk, *, n: int = 10_000,
@@ -132,14 +105,14 @@ def monte_carlo(protocol: Protocol, dist: AbstractDistribution, risk, *, n: int 
     left out and counted in `failed`), and every sample's `risk`. With `states` it keeps every
     prediction until the moments are taken: W n T n_states floats (190 MB for one IC window
     and n = 10 000); `states=False` keeps only the risks (`mean` and `std` are then None)."""
-    _same_truck(protocol, dist)
+    protocol.check(dist)
     if n < 1:
         raise ValueError(f"monte_carlo: n (samples) must be >= 1, got {n}")
-    w = _windows(protocol, windows)
+    w = protocol.windows(windows)
     key = jax.random.key(seed) if key is None else key
     theta = dist.sample_values(key, n)
-    x, r, status = _run(protocol, dist, risk, w, theta, chunk_size, progress, devices, solve,
-                        states)
+    x, r, status = _run(protocol, dist, risk, w, theta, states, chunk_size=chunk_size,
+                        progress=progress, devices=devices, **solve)
     ok = status == 0
     with np.errstate(all="ignore"):
         mean, std = (None, None) if x is None else (np.nanmean(x, axis=1), np.nanstd(x, axis=1))
@@ -167,8 +140,8 @@ def linearised(protocol: Protocol, dist: AbstractDistribution, risk, *, windows=
     sensitivities dx/dtheta at the distribution's mean (one forward-mode pass per window,
     tangents batched over the P parameters); the risk's mean and standard deviation the same
     way from its gradient."""
-    _same_truck(protocol, dist)
-    w = _windows(protocol, windows)
+    protocol.check(dist)
+    w = protocol.windows(windows)
     mu, S = dist.mean(), dist.covariance()
     (Jx, Jr), (x, r) = _jacobians(protocol, dist.names, risk, jnp.asarray(w), mu,
                                   _solve_options(solve))
@@ -191,13 +164,11 @@ def unscented(protocol: Protocol, dist: AbstractDistribution, risk, *, windows=N
     `kappa`) predicted in every window; weighted mean, and covariance about the centre point,
     sum_i>0 w_i (y_i - y_0)(y_i - y_0)^T, which stays positive semidefinite when the centre
     weight is negative (as it is for kappa < 0), and is exact for a linear response."""
-    _same_truck(protocol, dist)
-    w = _windows(protocol, windows)
+    protocol.check(dist)
+    w = protocol.windows(windows)
     points, wts = sigma_points(dist, kappa)
-    x, r, status = _run(protocol, dist, risk, w, points, 512, False, devices, solve)
+    x, r, status = _run(protocol, dist, risk, w, points, devices=devices, **solve)
     if (status != 0).any():
-        from .ensemble import STATUS
-
         bad = {int(j): STATUS[int(status[i, j])] for i, j in zip(*np.nonzero(status))}
         raise RuntimeError(f"unscented: sigma points failed (point: why): {bad}; a smaller "
                            f"spread or another kappa keeps them in range")
@@ -286,10 +257,10 @@ def worst_case(protocol: Protocol, box: Uniform, risk, *, windows=None, starts: 
         raise TypeError("worst_case searches the box of a Uniform distribution")
     if starts < 1 or steps < 1:
         raise ValueError(f"worst_case needs starts >= 1 and steps >= 1, got {starts}, {steps}")
-    w = _windows(protocol, windows)
+    w = protocol.windows(windows)
     lo, hi = box.bounds()
     mid, half = (lo + hi) / 2, (hi - lo) / 2
-    _same_truck(protocol, box)
+    protocol.check(box)
     key = jax.random.key(seed) if key is None else key
     u_nom = jnp.clip((protocol.params.values(box.names) - mid) / half, -1.0, 1.0)
     u0 = jnp.concatenate([u_nom[None], jax.random.uniform(key, (starts - 1, mid.shape[0]),
