@@ -413,6 +413,7 @@ def predict(protocol: Protocol, distribution: AbstractDistribution, *, n: int = 
     the same models serve every window. `quantiles` for the envelopes; `chunk_size`,
     `progress`, `devices` and the solver keywords as in `rollout`.
     """
+    protocol.check(distribution)
     if values is None:
         if n < 1:
             raise ValueError(f"predict: n (samples) must be >= 1, got {n}")

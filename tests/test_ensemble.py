@@ -161,6 +161,12 @@ def test_rollout_rejects_an_unbatched_parameter_set(ic_protocol):
         rollout(pr.model, pr.scenario, params, x0=x0, ts=ts, chunk_size=0)
 
 
+def test_predict_refuses_a_distribution_of_another_truck(ic_protocol):
+    other = Uniform.relative(P.set("tractor.m", 9000.0), ("trailer.m",), 0.05)
+    with pytest.raises(ValueError, match="other parameters"):
+        predict(ic_protocol, other, n=2)
+
+
 def test_protocol_rejects_bad_windows():
     with pytest.raises(ValueError, match="reinit"):
         make_protocol(jt.overtake(), P, reinit=0.015)
