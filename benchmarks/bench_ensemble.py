@@ -51,7 +51,6 @@ import jax
 
 
 jax.config.update("jax_enable_x64", not args.float32)
-import equinox as eqx
 import numpy as np
 from _harness import emit, interleaved, machine
 
@@ -63,11 +62,6 @@ from jaxtruck.sensitivity import PAPER_PARAMETERS
 
 
 EPS, WINDOW = 0.15, 17
-
-
-def one_window(protocol, w):
-    return eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), protocol,
-                       (protocol.t0[w:w + 1], protocol.x0[w:w + 1], protocol.ts[w:w + 1]))
 
 
 def timed_first(fn):
@@ -90,7 +84,7 @@ def main():
     devs = jax.devices()
     out = {"machine": machine(), "scenario": "increasing-curve", "eps": EPS,
            "wrt": list(PAPER_PARAMETERS), "window": WINDOW}
-    win = one_window(protocol, WINDOW)
+    win = protocol.subset([WINDOW])
     names = protocol.state_names
 
     if not args.skip_window:

@@ -278,6 +278,12 @@ class Protocol(eqx.Module):
             raise ValueError(f"windows must be indices into the {W} windows, got {windows}")
         return w % W
 
+    def subset(self, windows) -> "Protocol":
+        """The same protocol with only the windows `windows` (indices or a slice)."""
+        idx = np.arange(self.t0.shape[0])[windows]
+        return eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), self,
+                           (self.t0[idx], self.x0[idx], self.ts[idx]))
+
     def check(self, dist: AbstractDistribution):
         """The unsampled parameters come from `self.params`: `dist` must be built on the same
         set, or its models would describe another truck."""

@@ -5,7 +5,6 @@ import subprocess
 import sys
 import textwrap
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -179,7 +178,6 @@ SCRIPT = textwrap.dedent("""
     import jax
     jax.config.update("jax_enable_x64", True)
     import numpy as np
-    import equinox as eqx
     import jaxtruck as jt
     from jaxtruck.distributions import Uniform
     from jaxtruck.ensemble import make_protocol, predict
@@ -187,7 +185,7 @@ SCRIPT = textwrap.dedent("""
     assert len(jax.devices()) == 2, jax.devices()
     p = jt.TruckParams.nominal()
     pr = make_protocol(jt.increasing_curve(), p)
-    pr = eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), pr, (pr.t0[15:], pr.x0[15:], pr.ts[15:]))
+    pr = pr.subset(slice(15, None))
     d = Uniform.relative(p, PAPER_PARAMETERS, 0.15)
     one = predict(pr, d, n=24, seed=3, devices=jax.devices()[:1])
     two = predict(pr, d, n=24, seed=3)  # all visible devices: sharded
@@ -208,8 +206,7 @@ def test_two_devices_give_the_same_predictions(tmp_path, ic_protocol):
     assert (status == 0).all() and one.shape == (3, 24, 101, 24)
     np.testing.assert_allclose(two, one, rtol=0, atol=1e-12 * np.abs(one).max())
     # and the same as this (single-device) process
-    pr = eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), ic_protocol,
-                     (ic_protocol.t0[15:], ic_protocol.x0[15:], ic_protocol.ts[15:]))
+    pr = ic_protocol.subset(slice(15, None))
     here = predict(pr, Uniform.relative(P, PAPER_PARAMETERS, 0.15), n=24, seed=3)
     np.testing.assert_allclose(here.x, one, rtol=0, atol=1e-12 * np.abs(one).max())
 
@@ -235,7 +232,6 @@ MULTIHOST = textwrap.dedent("""
                                process_id=pid)
     jax.config.update("jax_enable_x64", True)
     import numpy as np
-    import equinox as eqx
     import jaxtruck as jt
     from jaxtruck.distributions import Uniform
     from jaxtruck.ensemble import make_protocol, predict
@@ -243,7 +239,7 @@ MULTIHOST = textwrap.dedent("""
     assert jax.process_count() == 2 and len(jax.devices()) == 2
     p = jt.TruckParams.nominal()
     pr = make_protocol(jt.increasing_curve(), p)
-    pr = eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), pr, (pr.t0[15:], pr.x0[15:], pr.ts[15:]))
+    pr = pr.subset(slice(15, None))
     x = predict(pr, Uniform.relative(p, PAPER_PARAMETERS, 0.15), n=24, seed=3).x
     np.save(out, x)
 """)
@@ -267,7 +263,6 @@ def test_two_processes_through_jax_distributed(tmp_path, ic_protocol):
     assert all(p.returncode == 0 for p in procs), logs
     x0, x1 = np.load(tmp_path / "x0.npy"), np.load(tmp_path / "x1.npy")
     np.testing.assert_array_equal(x0, x1)
-    pr = eqx.tree_at(lambda q: (q.t0, q.x0, q.ts), ic_protocol,
-                     (ic_protocol.t0[15:], ic_protocol.x0[15:], ic_protocol.ts[15:]))
+    pr = ic_protocol.subset(slice(15, None))
     here = predict(pr, Uniform.relative(P, PAPER_PARAMETERS, 0.15), n=24, seed=3).x
     np.testing.assert_allclose(x0, here, rtol=0, atol=1e-12 * np.abs(here).max())
