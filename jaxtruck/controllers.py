@@ -256,15 +256,66 @@ class PathFollower(AbstractController):
         px, py, _ = self.reference_point(x, params)
         return self.speed(self.path.project(px, py)[0])
 
-    def __call__(self, t, x, z, params):
+    def drive(self, x, z, params, speed_limit=None):
+        """(inputs, d(delta, integral)/dt) from the controller state `z` = (delta, integral);
+        the target speed is the profile's, or `min(profile, speed_limit [m/s])`."""
         delta, integral = z[0], z[1]
         px, py, wheelbase = self.reference_point(x, params)
         yaw = x[SL_ANGLES][2]
         delta_cmd, s, _ = self.pursuit.command(self.path, px, py, yaw, x[I_VX], wheelbase)
-        kappa, dI = self.pi(self.speed(s) - x[I_VX], integral)
+        target = self.speed(s)
+        if speed_limit is not None:
+            target = jnp.minimum(target, speed_limit)
+        kappa, dI = self.pi(target - x[I_VX], integral)
         u = jnp.stack([delta, kappa, kappa]).astype(x.dtype)
         dz = jnp.stack([self.pursuit.actuator(delta, delta_cmd), dI]).astype(x.dtype)
         return u, dz
+
+    def __call__(self, t, x, z, params):
+        return self.drive(x, z, params)
+
+
+class SpeedLimited(AbstractController):
+    """A `PathFollower` whose target speed is capped by a speed limit that a supervisor
+    (`warning.adapt`) sets: target = min(profile(s), v_lim), with the limit v_lim a controller
+    state that moves towards the commanded `limit` [m/s] as a first-order lag of time constant
+    `tau` [s], its rate clipped to `-decel_max` .. `accel_max` [m/s^2]:
+
+        dv_lim/dt = clip((limit - v_lim) / tau, -decel_max, accel_max).
+
+    So a lowered limit becomes a smooth deceleration request (the PI slip controller then
+    tracks it) rather than a step. Controller state: (delta [rad], PI integral [m], v_lim [m/s]),
+    v_lim starting at `limit`. Defaults: tau = 1 s, decel_max = 1.5 m/s^2 (a firm service
+    brake request for a loaded truck), accel_max = 0.5 m/s^2."""
+
+    follower: PathFollower
+    limit: jax.Array = eqx.field(converter=_f)  # [m/s]
+    tau: jax.Array = eqx.field(converter=_f, default=1.0)  # [s]
+    decel_max: jax.Array = eqx.field(converter=_f, default=1.5)  # [m/s^2]
+    accel_max: jax.Array = eqx.field(converter=_f, default=0.5)  # [m/s^2]
+
+    def init(self, x0, params):
+        return jnp.concatenate([self.follower.init(x0, params),
+                                jnp.reshape(self.limit, (1,)).astype(x0.dtype)])
+
+    def __call__(self, t, x, z, params):
+        u, dz = self.follower.drive(x, z[:2], params, speed_limit=z[2])
+        dv = jnp.clip((self.limit - z[2]) / self.tau, -self.decel_max, self.accel_max)
+        return u, jnp.concatenate([dz, jnp.reshape(dv, (1,)).astype(x.dtype)])
+
+
+class Resumed(AbstractController):
+    """`controller` started from the controller state `z0` instead of its `init` (to continue
+    a run from a given instant, e.g. at each re-planning step of `warning.adapt`)."""
+
+    controller: AbstractController
+    z0: jax.Array
+
+    def init(self, x0, params):
+        return jnp.asarray(self.z0, x0.dtype)
+
+    def __call__(self, t, x, z, params):
+        return self.controller(t, x, z, params)
 
 
 class InputReplay(AbstractController):
