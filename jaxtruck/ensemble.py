@@ -124,12 +124,13 @@ def parameter_sets(params: TruckParams, names: Sequence[str], values: jax.Array)
     return jax.vmap(params.with_values, in_axes=(None, 0))(tuple(names), values)
 
 
-def _mesh(devices) -> Mesh | None:
+def device_mesh(devices=None) -> Mesh | None:
+    """A one-axis mesh (axis `AXIS`) over `devices` (default all visible), or None for one."""
     devices = jax.devices() if devices is None else list(devices)
     return Mesh(np.array(devices), (AXIS,)) if len(devices) > 1 else None
 
 
-def _put(tree, mesh):
+def put_sharded(tree, mesh: Mesh | None):
     """Host arrays -> global arrays sharded over the sample axis (works on several hosts, each
     holding the same host arrays)."""
     if mesh is None:
@@ -142,7 +143,8 @@ def _put(tree, mesh):
     return jax.tree.map(put, tree)
 
 
-def _to_host(tree):
+def to_host(tree):
+    """Device arrays -> host arrays (gathered from every process on several hosts)."""
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
         return multihost_utils.process_allgather(tree, tiled=True)
@@ -220,7 +222,7 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     ts = np.broadcast_to(np.asarray(ts, x0.dtype), (n,) + np.shape(ts)[-1:])
     solve = dict(solve, outputs=outputs)
 
-    mesh = _mesh(devices)
+    mesh = device_mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
     batch = (params, valid, x0, ts)
@@ -228,8 +230,8 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     parts = []
     for start in range(0, n, chunk):
         idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad with the last sample
-        piece = _put(jax.tree.map(lambda a: np.asarray(a)[idx], batch), mesh)
-        out = _to_host(_batch(mesh, model, scenario, controller, *piece, solve, summary))
+        piece = put_sharded(jax.tree.map(lambda a: np.asarray(a)[idx], batch), mesh)
+        out = to_host(_batch(mesh, model, scenario, controller, *piece, solve, summary))
         parts.append(jax.tree.map(lambda a: a[:min(chunk, n - start)], out))
         bar(min(start + chunk, n))
     traj, status = (parts[0] if len(parts) == 1 else

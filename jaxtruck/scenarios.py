@@ -50,6 +50,12 @@ class Scenario(eqx.Module):
         """The flat initial state (`straight_running(params, speed)`)."""
         return straight_running(params, self.speed)
 
+    @property
+    def route_end(self) -> float | None:
+        """Arc length [m] along `path` where the manoeuvre's road ends (the path goes on `TAIL`
+        metres beyond it, for the look-ahead); None without a path. Host-side (concrete)."""
+        return None if self.path is None else self.path.length - TAIL
+
     def save_times(self) -> np.ndarray:
         """Output times [s], from 0 to `duration` every `dt_save`."""
         n = int(round(self.duration / self.dt_save)) + 1
