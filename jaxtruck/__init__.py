@@ -3,6 +3,7 @@
 import importlib.metadata
 
 from . import (
+    adaptation as adaptation,
     controllers as controllers,
     distributions as distributions,
     ensemble as ensemble,
@@ -10,6 +11,7 @@ from . import (
     kinematics as kinematics,
     paths as paths,
     propagation as propagation,
+    warning as warning,
 )
 from .controllers import (
     AbstractController as AbstractController,
@@ -21,7 +23,9 @@ from .controllers import (
     PISlip as PISlip,
     PurePursuit as PurePursuit,
     Ramp as Ramp,
+    Resumed as Resumed,
     Sine as Sine,
+    SpeedLimited as SpeedLimited,
     SteerWithSpeedControl as SteerWithSpeedControl,
 )
 from .io import (

@@ -24,6 +24,9 @@ ALLOWED = {
     "distributions": {"params"},
     "ensemble": {"controllers", "distributions", "model", "params", "scenarios", "simulate"},
     "propagation": {"distributions", "ensemble", "paths", "simulate"},
+    "warning": {"params", "simulate"},
+    "adaptation": {"controllers", "distributions", "ensemble", "model", "params", "scenarios",
+                   "simulate", "warning"},
     "io": {"params"},
     "plotting": set(),
 }
