@@ -36,9 +36,11 @@ On the increasing curve the semitrailer's rear corner sweeps about 0.9 m outside
 at the 35 m radius at any speed (low-speed off-tracking: road and vehicle geometry, which a
 lower speed makes worse), so the lane indicator does not act there by default. The
 predictions run at rtol 1e-4, atol 1e-6 (`SpeedAdaptation.rtol`, `atol`): on the increasing
-curve the limit commands agreed with those at 1e-6 / 1e-8 to 0.01 m/s, at 58 % of the cost.
+curve the limit commands agreed with those at 1e-6 / 1e-8 to 2e-4 m/s, at 60 % of the cost
+(`benchmarks/bench_adaptation.py`).
 """
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -165,8 +167,9 @@ class AdaptedRun(eqx.Module):
     `Risk` of `(P, K, ...)` arrays, `command` `(P, K)` [m/s] the limit commanded (v_free: none),
     `roll_s_lower`, `roll_s_upper`, `roll_s_nominal` `(P, K, Tp)` [rad] the predicted trailer
     roll (min, max over the models, nominal model) at `t_prediction` `(Tp,)` [s] after the
-    decision. `step_status` `(P, K)` 0 where the plant's solve over the interval after the
-    decision succeeded (else `ensemble.STATUS` codes; NaN states follow a failure); `v_free`
+    decision (NaN beyond the route's end, `Scenario.route_end`, which the risk ignores).
+    `step_status` `(P, K)` 0 where the plant's solve over the interval after the decision
+    succeeded (else `ensemble.STATUS` codes; NaN states follow a failure); `v_free`
     `(P,)` [m/s] the no-limit command; `state_names`, `indicators` as used.
     """
 
@@ -193,6 +196,19 @@ class AdaptedRun(eqx.Module):
     def state(self, name: str) -> np.ndarray:
         """`(P, T)` the state `name` along the run."""
         return self.x[..., self.state_names.index(name)]
+
+    def select(self, plants) -> "AdaptedRun":
+        """The run of the plants `plants` (indices or a slice) only."""
+        shared = ("t", "t_decision", "t_prediction")
+        per_plant = [f.name for f in dataclasses.fields(self)
+                     if f.name not in shared and not f.metadata.get("static", False)]
+        return eqx.tree_at(lambda r: [getattr(r, n) for n in per_plant], self,
+                           [jax.tree.map(lambda a: np.asarray(a)[plants], getattr(self, n))
+                            for n in per_plant])
+
+
+def _finite(a):
+    return jnp.where(jnp.isfinite(a), a, jnp.nan)
 
 
 def _step_status(traj):
@@ -221,9 +237,12 @@ def _plant(model, scenario, adaptation, nominal, models, p_true, enabled, route_
         ctrl = Resumed(adaptation.controller(follower, command), z)
         tr = simulate(model, scenario, p, x0=x, ts=t0 + t_pred, controller=ctrl, **kw_pred)
         ratio = severity(tr, p, adaptation.limits, lane_width)
-        # only the road of the manoeuvre counts: beyond it the path ends (an artefact)
-        ratio = jnp.where((tr.path.s <= route_end)[:, None], ratio, 0.0)
-        return ratio, tr.success, tr.x[:, i_roll]
+        # only the road of the manoeuvre counts: beyond its end the path runs out (the
+        # look-ahead clamps, the nearest point may jump back), so every sample from the first
+        # one past the end is left out
+        on_route = jnp.cumprod(tr.path.s <= route_end).astype(bool)
+        ratio = jnp.where(on_route[:, None], ratio, 0.0)
+        return ratio, tr.success, jnp.where(on_route, tr.x[:, i_roll], jnp.nan)
 
     def step(carry, k):
         x, z, command = carry
@@ -242,8 +261,8 @@ def _plant(model, scenario, adaptation, nominal, models, p_true, enabled, route_
                    target=jnp.minimum(plan, tr.z[:-1, 2]),
                    ratio=severity(tr, p_true, adaptation.limits, lane_width)[:-1],
                    s=tr.path.s[:-1], level=lvl, risk=risk, command=new,
-                   roll_s_lower=jnp.min(jnp.where(ok[:, None], roll, jnp.inf), axis=0),
-                   roll_s_upper=jnp.max(jnp.where(ok[:, None], roll, -jnp.inf), axis=0),
+                   roll_s_lower=_finite(jnp.min(jnp.where(ok[:, None], roll, jnp.inf), 0)),
+                   roll_s_upper=_finite(jnp.max(jnp.where(ok[:, None], roll, -jnp.inf), 0)),
                    roll_s_nominal=roll[0], step_status=_step_status(tr).astype(jnp.int32))
         return (tr.x[-1], tr.z[-1], new), rec
 
@@ -261,13 +280,13 @@ def _adapt_batch(mesh, model, scenario, adaptation, nominal, models, plants, ena
 
     def local(dyn, plants, enabled, route_end):
         model, scenario, adaptation, nominal, models = eqx.combine(dyn, static)
-        return jax.vmap(lambda p: _plant(model, scenario, adaptation, nominal, models, p,
-                                         enabled, route_end, n_decisions, solve))(plants)
+        return jax.vmap(lambda p, on: _plant(model, scenario, adaptation, nominal, models, p,
+                                             on, route_end, n_decisions, solve))(plants, enabled)
 
     if mesh is None:
         return local(dyn, plants, enabled, route_end)
     spec, rep = PartitionSpec(AXIS), PartitionSpec()
-    return jax.shard_map(local, mesh=mesh, in_specs=(rep, spec, rep, rep), out_specs=spec,
+    return jax.shard_map(local, mesh=mesh, in_specs=(rep, spec, spec, rep), out_specs=spec,
                          check_vma=False)(dyn, plants, enabled, route_end)
 
 
@@ -283,7 +302,7 @@ def _batch_size(params: TruckParams, what: str) -> int:
 def adapt(model: TractorSemitrailer, scenario: Scenario, plants: TruckParams,
           models: TruckParams, *, nominal: TruckParams,
           adaptation: SpeedAdaptation | None = None, duration: float | None = None,
-          enabled: bool = True, devices: Sequence | None = None, **solve) -> AdaptedRun:
+          enabled=True, devices: Sequence | None = None, **solve) -> AdaptedRun:
     """Run each true plant of `plants` (a batch, leading axis P) through `scenario` with the
     ensemble-based speed adaptation (see the module docstring).
 
@@ -296,7 +315,8 @@ def adapt(model: TractorSemitrailer, scenario: Scenario, plants: TruckParams,
     - `adaptation`: the settings (default `SpeedAdaptation()`);
     - `duration` [s]: run length, default 1.25 times the scenario's (so a slower run can still
       complete the route), rounded up to a whole number of decisions;
-    - `enabled`: False only warns (the baseline, same predictions, speed plan unchanged);
+    - `enabled`: False only warns (the baseline, same predictions, speed plan unchanged); one
+      for all plants or one per plant `(P,)`;
     - `devices`: the plants are split over these (default all visible);
     - `solve`: `simulate` keywords (`rtol`, `atol`, `solver`, `max_steps`, ...).
     """
@@ -319,9 +339,11 @@ def adapt(model: TractorSemitrailer, scenario: Scenario, plants: TruckParams,
     mesh = device_mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     idx = np.minimum(np.arange(-(-n_plants // n_dev) * n_dev), n_plants - 1)
-    batch = put_sharded(jax.tree.map(lambda a: np.asarray(a)[idx], plants), mesh)
+    enabled = np.broadcast_to(np.asarray(enabled, bool), (n_plants,))
+    batch, enabled = put_sharded(jax.tree.map(lambda a: np.asarray(a)[idx],
+                                              (plants, enabled)), mesh)
     out = to_host(_adapt_batch(mesh, model, scenario, adaptation, nominal, bank, batch,
-                               jnp.asarray(enabled), jnp.asarray(scenario.route_end),
+                               enabled, jnp.asarray(scenario.route_end),
                                n_decisions, solve))
     out = jax.tree.map(lambda a: np.asarray(a)[:n_plants], out)
     t_dec = np.arange(n_decisions) * adaptation.interval
@@ -401,13 +423,17 @@ def outcome(t, x, ratio, s, s_end, state_names, *, failed=None,
 
 class Evaluation(eqx.Module):
     """The comparison of `evaluate`: the same true plants without (`baseline`) and with
-    (`adapted`) speed adaptation, as `Outcome`s, and the adapted loop's `run`. Also the
+    (`adapted`) speed adaptation, as `Outcome`s, and the adapted loop's `run`; the nominal
+    plant through the same loop with adaptation and warning only (`nominal_with`,
+    `nominal_without`, one-plant `AdaptedRun`s, the paper's Fig 7 against Fig 5). Also the
     baseline runs' `t`, `roll_s` `(P, T)` [rad] and `vx` `(P, T)` [m/s] (for the figures), the
     plants' parameter `values` `(P, k)` of `names`, and the settings used."""
 
     baseline: Outcome
     adapted: Outcome
     run: AdaptedRun
+    nominal_with: AdaptedRun
+    nominal_without: AdaptedRun
     baseline_t: np.ndarray
     baseline_roll_s: np.ndarray
     baseline_vx: np.ndarray
@@ -526,15 +552,25 @@ def evaluate(model: TractorSemitrailer, scenario: Scenario,
     base_out = outcome(tr.t[0], tr.x, base_ratio, tr.path.s, np.asarray(tr.path.s)[:, -1],
                        names, failed=np.asarray(base.status) != 0,
                        oscillation_threshold=oscillation_threshold)
-    run = adapt(model, scenario, true, models, nominal=nominal, adaptation=adaptation,
-                devices=devices, **solve)
+    # the nominal plant rides along, with and without adaptation (Fig 7): two more lanes of
+    # the same compiled batch
+    both = jax.tree.map(lambda a, b: np.concatenate([np.asarray(a), np.stack([b, b])]), true,
+                        jax.tree.map(np.asarray, nominal))
+    on = np.r_[np.ones(plants, bool), True, False]
+    full = adapt(model, scenario, both, models, nominal=nominal, adaptation=adaptation,
+                 enabled=on, devices=devices, **solve)
+
+    run, nominal_with, nominal_without = (full.select(slice(0, plants)),
+                                          full.select(slice(plants, plants + 1)),
+                                          full.select(slice(plants + 1, plants + 2)))
     adapted = outcome(run.t, run.x, run.ratio, run.s, np.asarray(tr.path.s)[:, -1], names,
                       oscillation_threshold=oscillation_threshold)
     # a failure counts when it comes before the route is complete
     t_fail = np.where(run.step_status != 0, run.t_decision[None], np.inf).min(axis=1)
     failed = t_fail <= np.nan_to_num(adapted.t_complete, nan=np.inf)
     adapted = eqx.tree_at(lambda o: o.failed, adapted, failed)
-    return Evaluation(baseline=base_out, adapted=adapted, run=run, baseline_t=np.asarray(tr.t[0]),
+    return Evaluation(baseline=base_out, adapted=adapted, run=run, nominal_with=nominal_with,
+                      nominal_without=nominal_without, baseline_t=np.asarray(tr.t[0]),
                       baseline_roll_s=np.asarray(tr.x[..., names.index("roll_s")]),
                       baseline_vx=np.asarray(tr.x[..., 0]), values=np.asarray(values),
                       names=distribution.names, scenario=scenario.name,
