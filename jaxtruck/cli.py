@@ -1,4 +1,4 @@
-"""Command line: `jaxtruck simulate`, `sensitivity`, `predict` and `params`."""
+"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn` and `params`."""
 
 import argparse
 import sys
@@ -404,6 +404,165 @@ def _beyond(args, protocol, params, wrt, eps_list, timings, arrays):
     return out
 
 
+WARN_LAYOUT = (
+    "Per plant p (P,) and along a run: without_t (T0,) [s] and with_t (T1,) [s]; "
+    "without_<name>, with_<name> (P, T) for roll_t, roll_s, roll_rate_s, vx (states), target "
+    "[m/s] and s_path [m] (with_ only); ratio_<indicator> (P, T1) the adapted plants' indicator "
+    "ratios; decisions: t_decision (K,), level (P, K) (0 none, 1 caution, 2 warning, 3 "
+    "critical), command (P, K) [m/s] the speed limit (v_free (P,): none), exceedance (P, K) the "
+    "predicted probability, worst (P, K) the worst predicted ratio; outcomes, prefixes "
+    "without_/with_: t_complete, peak (P, 4) ratios of the indicators, peak_roll_s [rad], "
+    "oscillations, lane_events, min_speed [m/s], failed; plant_values (P, k) of wrt; "
+    "table_names, table_without, table_with; check_names, check_passed; the nominal plant "
+    "(Fig 7), prefixes nominal_without_/nominal_with_: t, roll_s, vx, target, level, "
+    "roll_s_lower, roll_s_upper, roll_s_nominal (K, Tp) predicted at t_prediction (Tp,), t_end "
+    "[s] when it reached the route's end; active_indicators: those the supervisor acted on.")
+
+
+def _time_at(t, s, s_end):
+    """The first time [s] at which the arc length `s` reaches `s_end` (the last time if never)."""
+    import numpy as np
+
+    hit = np.flatnonzero(np.asarray(s) >= s_end)
+    return float(np.asarray(t)[hit[0]] if hit.size else np.asarray(t)[-1])
+
+
+def _cmd_warn(args):
+    import math
+
+    import jax
+    import numpy as np
+
+    from .adaptation import SpeedAdaptation, evaluate
+    from .distributions import Uniform
+    from .io import params_to_toml, save_npz
+    from .model import TractorSemitrailer
+    from .scenarios import get_scenario
+    from .warning import INDICATORS, LANE_DEPARTURE, ROLLOVER, Level, Limits
+
+    params = _params(args)
+    scenario = get_scenario(args.scenario)
+    if scenario.path is None:
+        print(f"jaxtruck: error: warn needs a closed-loop scenario (increasing-curve, "
+              f"overtake), got {args.scenario}", file=sys.stderr)
+        return 2
+    for flag, v in (("--plants", args.plants), ("--samples", args.samples)):
+        if v < 1:
+            print(f"jaxtruck: error: {flag} must be >= 1, got {v}", file=sys.stderr)
+            return 2
+    if not 0 < args.eps < 1:
+        print(f"jaxtruck: error: --eps must lie in (0, 1) (a fraction), got {args.eps}",
+              file=sys.stderr)
+        return 2
+    if args.indicators == "auto":
+        indicators = ROLLOVER if scenario.name == "increasing-curve" else ROLLOVER + LANE_DEPARTURE
+    else:
+        indicators = tuple(i.strip() for i in args.indicators.split(",") if i.strip())
+    wrt = tuple(w.strip() for w in args.wrt.split(",") if w.strip())
+    try:
+        adaptation = SpeedAdaptation(
+            limits=Limits.from_degrees(args.roll_limit, args.ltr_limit), indicators=indicators,
+            interval=args.interval, horizon=args.horizon)
+    except ValueError as e:  # ParameterError included
+        print(f"jaxtruck: error: {e}", file=sys.stderr)
+        return 2
+    dist = Uniform.relative(params, wrt, args.eps)
+    model = TractorSemitrailer()
+    solve = dict(rtol=args.rtol, atol=args.atol)
+    print(f"{scenario.name}: {args.plants} true plants and {args.samples} disturbance models "
+          f"from U(mu -+ {100 * args.eps:g} % mu) over {', '.join(wrt)}; decisions every "
+          f"{args.interval:g} s over {args.horizon:g} s; indicators {', '.join(indicators)}; "
+          f"on {jax.device_count()} device(s)")
+    timings = {}
+    t0 = time.perf_counter()
+    ev = evaluate(model, scenario, dist, plants=args.plants, samples=args.samples,
+                  seed=args.seed, adaptation=adaptation, **solve)
+    timings["evaluation"] = round(time.perf_counter() - t0, 3)
+    nominal_runs = {"without": ev.nominal_without, "with": ev.nominal_with}
+
+    rows = ev.table()
+    width = max(len(r[0]) for r in rows)
+    print(f"\n{'':{width}}  {'without':>10}  {'with':>10}")
+    for name, a, b in rows:
+        print(f"{name:{width}}  {a:10.3f}  {b:10.3f}")
+    checks = ev.checks()
+    print("\nchecks: " + "; ".join(f"{k}: {'pass' if v else 'FAIL'}" for k, v in checks.items()))
+    nom_with = nominal_runs["with"]
+    first = [int(k) for k in np.flatnonzero(nom_with.level[0] >= Level.WARNING)]
+    if first:
+        lvl = Level(int(nom_with.level[0, first[0]]))
+        print(f"nominal plant: first {lvl.name} at {nom_with.t_decision[first[0]]:g} s: "
+              f"{lvl.message}")
+    print(f"timings [s]: {timings}")
+
+    arrays = {"t_decision": ev.run.t_decision, "t_prediction": ev.run.t_prediction,
+              "plant_values": ev.values, "wrt": np.array(wrt), "indicators": np.array(INDICATORS),
+              "level": ev.run.level, "command": ev.run.command, "v_free": ev.run.v_free,
+              "exceedance": ev.run.risk.exceedance, "worst": ev.run.risk.worst_selected,
+              "without_t": ev.baseline_t, "with_t": ev.run.t,
+              "table_names": np.array([r[0] for r in rows]),
+              "table_without": np.array([r[1] for r in rows]),
+              "table_with": np.array([r[2] for r in rows]),
+              "check_names": np.array(list(checks)),
+              "check_passed": np.array(list(checks.values())),
+              "active_indicators": np.array(indicators)}
+    base_x = {"roll_s": ev.baseline_roll_s, "vx": ev.baseline_vx}
+    for name in ("roll_t", "roll_s", "roll_rate_s", "vx"):
+        arrays[f"with_{name}"] = ev.run.state(name)
+        if name in base_x:
+            arrays[f"without_{name}"] = base_x[name]
+    arrays["with_target"], arrays["with_s_path"] = ev.run.target, ev.run.s
+    for i, name in enumerate(INDICATORS):
+        arrays[f"ratio_{name}"] = ev.run.ratio[..., i]
+    for prefix, o in (("without_", ev.baseline), ("with_", ev.adapted)):
+        for field in ("t_complete", "peak", "peak_roll_s", "oscillations", "lane_events",
+                      "min_speed", "failed"):
+            arrays[prefix + field] = getattr(o, field)
+    for flag, run in nominal_runs.items():
+        pre = f"nominal_{flag}_"
+        arrays.update({pre + "t": run.t, pre + "roll_s": run.state("roll_s")[0],
+                       pre + "vx": run.state("vx")[0], pre + "target": run.target[0],
+                       pre + "level": run.level[0], pre + "roll_s_lower": run.roll_s_lower[0],
+                       pre + "roll_s_upper": run.roll_s_upper[0],
+                       pre + "roll_s_nominal": run.roll_s_nominal[0],
+                       pre + "t_end": _time_at(run.t, run.s[0], scenario.route_end)})
+    meta = {"scenario": scenario.name, "eps": args.eps, "wrt": list(wrt), "plants": args.plants,
+            "samples": args.samples, "seed": args.seed, "roll_limit_deg": args.roll_limit,
+            "ltr_limit": args.ltr_limit, "indicators": list(indicators),
+            "interval_s": args.interval, "horizon_s": args.horizon,
+            "duration_s": scenario.duration, "route_end_m": scenario.route_end,
+            "law": "S > target: limit = v sqrt(target / S) (>= min_speed); S < release: raise "
+                   "by <= raise_step per decision; S the worst predicted ratio",
+            "adaptation": {k: float(getattr(adaptation, k)) for k in
+                           ("target", "release", "caution", "critical", "min_speed",
+                            "raise_step", "tau", "decel_max", "accel_max", "rtol", "atol")},
+            "distribution": "independent U(mu - eps |mu|, mu + eps |mu|) per wrt parameter; "
+                            "plants and models are separate draws of the seed",
+            "layout": WARN_LAYOUT, "levels": [lv.name for lv in Level],
+            "table": {r[0]: {"without": r[1], "with": r[2]} for r in rows},
+            "checks": checks, "solver": {"name": "Tsit5", "rtol": args.rtol, "atol": args.atol},
+            "dtype": "float32" if args.float32 else "float64",
+            "devices": [str(d) for d in jax.devices()], "timings_s": timings,
+            "versions": _versions(), "params_toml": params_to_toml(params),
+            "roll_limit_rad": math.radians(args.roll_limit)}
+    if args.out:
+        save_npz(args.out, arrays, meta)
+        print(f"wrote {args.out}")
+    if args.plot:
+        from .plotting import plot_adaptation_roll, plot_adaptation_summary
+
+        tag = {"increasing-curve": "fig7_ic", "overtake": "ot"}.get(scenario.name, scenario.name)
+        figs = {f"{tag}_speed_adaptation": plot_adaptation_roll(
+                    arrays, roll_limit=math.radians(args.roll_limit),
+                    title=f"{scenario.name}: trailer roll, nominal plant"),
+                f"{scenario.name}_adaptation_summary": plot_adaptation_summary(
+                    arrays, roll_limit=math.radians(args.roll_limit),
+                    title=f"{scenario.name}, eps {100 * args.eps:g} %: {args.plants} unknown "
+                          f"plants")}
+        _save_figures(args.plot, figs)
+    return 0
+
+
 def _host_devices(argv):
     """`predict` shards its samples over host devices, one per core by default (one CPU device
     uses one core for this workload). XLA reads the flag when the backend starts, which
@@ -429,7 +588,7 @@ def main(argv=None) -> int:
     # float64 is the reference; it must be in force before any array of the package is made
     argv = sys.argv[1:] if argv is None else list(argv)
     jax.config.update("jax_enable_x64", "--float32" not in argv)
-    if argv[:1] == ["predict"]:
+    if argv[:1] in (["predict"], ["warn"]):
         _host_devices(argv)
     from .params import ParameterError
     from .scenarios import SCENARIOS
@@ -519,6 +678,42 @@ def main(argv=None) -> int:
     pr.add_argument("--plot", metavar="DIR", help="write the figures into DIR")
     add_solver(pr, 1e-6, 1e-8)
     pr.set_defaults(func=_cmd_predict)
+
+    wa = sub.add_parser(
+        "warn", help="rollover / lane-departure warning and speed adaptation on unknown plants",
+        description="Draw --plants true vehicles and --samples disturbance models (separate "
+                    "draws) from U(mu - eps mu, mu + eps mu) over the --wrt parameters; run each "
+                    "plant through the scenario without and with the ensemble-based speed "
+                    "adaptation (a decision every --interval s from closed-loop predictions "
+                    "over --horizon s) and print the comparison and the checks. npz layout: "
+                    + WARN_LAYOUT)
+    wa.add_argument("--scenario", default="increasing-curve", choices=["increasing-curve",
+                                                                      "overtake"])
+    add_params(wa)
+    wa.add_argument("--eps", type=float, default=0.15,
+                    help="relative half-width of the uniform distribution (a fraction)")
+    wa.add_argument("--plants", type=int, default=50, help="true plants (unknown to the "
+                                                          "supervisor)")
+    wa.add_argument("--samples", type=int, default=100, help="the supervisor's sampled models")
+    wa.add_argument("--seed", type=int, default=0, help="random seed (same seed, same arrays)")
+    wa.add_argument("--roll-limit", type=float, default=4.0, help="roll limit [deg]")
+    wa.add_argument("--ltr-limit", type=float, default=0.8, help="load-transfer ratio limit [-]")
+    wa.add_argument("--indicators", default="auto",
+                    help="comma-separated indicators that act, of roll_t, roll_s, ltr, lane "
+                         "(default auto: roll_t,roll_s,ltr on increasing-curve, where the "
+                         "trailer's low-speed off-tracking leaves the lane at any speed; all "
+                         "four on overtake)")
+    wa.add_argument("--interval", type=float, default=1.0, help="time between decisions [s]")
+    wa.add_argument("--horizon", type=float, default=5.0, help="prediction horizon [s]")
+    wa.add_argument("--wrt", default=",".join(PAPER_PARAMETERS),
+                    help="comma-separated dotted names of the uncertain parameters (default: "
+                         "the paper's six)")
+    wa.add_argument("--devices", type=int, default=None,
+                    help="CPU host devices to split the plants over (default: one per core)")
+    wa.add_argument("--out", metavar="WARN.npz", help="write the arrays by name")
+    wa.add_argument("--plot", metavar="DIR", help="write Fig 7 and the summary figure into DIR")
+    add_solver(wa, 1e-6, 1e-8)
+    wa.set_defaults(func=_cmd_warn)
 
     pp = sub.add_parser("params", help="print the (nominal or given) parameters as TOML")
     add_params(pp)

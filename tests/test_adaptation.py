@@ -1,6 +1,7 @@
 """Speed adaptation: the speed-limit lag, the law, the compiled loop against plain simulation,
 and the issue's checks on true plants the supervisor does not know."""
 
+import json
 import math
 
 import jax
@@ -90,28 +91,28 @@ def test_settings_are_checked_with_units():
 # ---------------------------------------------------------------- the loop (one compile)
 N_PLANTS, N_MODELS = 4, 24
 DIST = Uniform.relative(P, PAPER_PARAMETERS, 0.15)
+SOLVE = dict(rtol=1e-6, atol=1e-8)  # as the CLI passes them: the CLI test reuses the compile
 
 
 @pytest.fixture(scope="module")
 def ic_eval():
     return evaluate(MODEL, jt.increasing_curve(), DIST, plants=N_PLANTS, samples=N_MODELS,
-                    seed=3)
+                    seed=3, **SOLVE)
 
 
-def test_warn_only_loop_reproduces_the_plain_closed_loop(ic_eval):
+def test_warn_only_loop_reproduces_the_plain_closed_loop(ic_eval, ic_protocol):
     """With adaptation off, the stepped loop (a solve per decision interval, restarted from
     the state and controller state) is the scenario's closed loop: same roll to solver
-    tolerance."""
-    sc = jt.increasing_curve()
-    plants = jax.vmap(DIST.params_of)(jnp.asarray(ic_eval.values))
-    models = DIST.sample(jax.random.key(9), N_MODELS)
-    run = adapt(MODEL, sc, plants, models, nominal=P, enabled=False)
+    tolerance; and it warns before the plant goes over the LTR limit."""
+    run = ic_eval.nominal_without
     assert np.all(run.command == run.v_free[:, None])
-    n = ic_eval.baseline_t.shape[0] - 1
-    np.testing.assert_allclose(run.state("roll_s")[:, :n], ic_eval.baseline_roll_s[:, :n],
-                               atol=2e-6)
-    # the warnings come anyway, and the first one comes before the baseline exceeds
-    assert (run.level >= Level.WARNING).any()
+    tr = ic_protocol.run  # the nominal closed-loop run (conftest)
+    n = tr.t.shape[0] - 1
+    np.testing.assert_allclose(run.state("roll_s")[0, :n], tr.state("roll_s")[:n], atol=2e-6)
+    ltr = np.abs(np.asarray(tr.outputs.LTR)).max(axis=1)
+    t_over = float(tr.t[np.argmax(ltr > 0.8)])
+    warned = run.t_decision[run.level[0] >= Level.WARNING]
+    assert ltr.max() > 0.8 and warned.size and warned[0] < t_over - 2.0
 
 
 def test_adaptation_checks_on_unknown_plants(ic_eval):
@@ -124,19 +125,52 @@ def test_adaptation_checks_on_unknown_plants(ic_eval):
     assert np.all(ic_eval.time_lost > 0)  # it did slow down
     rows = {name: (x, y) for name, x, y in ic_eval.table()}
     assert rows["plants exceeding the LTR limit [%]"][1] == 0.0
+    # the nominal plant with adaptation: slower, and never over a limit
+    nom = ic_eval.nominal_with
+    on_route = nom.s[0] <= jt.increasing_curve().route_end
+    assert nom.command.min() < 12.0 and nom.ratio[0, on_route, :3].max() < 1.0
 
 
 def test_no_false_alarm_on_a_gentle_curve(ic_eval):
-    """IC at 60 % of its curvature: no WARNING for the nominal plant along the route."""
+    """IC at 60 % of its curvature: no WARNING for the nominal plant along the route (the
+    full curve warns for the same plant and models: the test above)."""
     sc = jt.increasing_curve(radius=35.0 / 0.6)
-    plants = jax.tree.map(lambda a: jnp.broadcast_to(a, (N_PLANTS,) + jnp.shape(a)), P)
-    models = DIST.sample(jax.random.key(4), N_MODELS)
-    run = adapt(MODEL, sc, plants, models, nominal=P)
+    plants = jax.tree.map(lambda a: jnp.broadcast_to(a, (N_PLANTS + 2,) + jnp.shape(a)), P)
+    models = DIST.sample(jax.random.split(jax.random.key(3))[1], N_MODELS)
+    run = adapt(MODEL, sc, plants, models, nominal=P, **SOLVE)
     along = run.t_decision <= sc.duration
     assert np.all(run.level[:, along] < Level.WARNING)
-    # and the full curve does warn for the same plant and models
-    run_full = adapt(MODEL, jt.increasing_curve(), plants, models, nominal=P, enabled=False)
-    assert (run_full.level[0, run_full.t_decision <= 22.4] >= Level.WARNING).any()
+
+
+def test_warn_cli_prints_the_table_and_writes_the_layout(ic_eval, tmp_path, capsys):
+    """In process, with the sizes of the fixture (so the compiled loop is reused)."""
+    from jaxtruck.cli import main
+
+    out, figs = tmp_path / "warn.npz", tmp_path / "figs"
+    assert main(["warn", "--plants", str(N_PLANTS), "--samples", str(N_MODELS), "--seed", "3",
+                 "--out", str(out), "--plot", str(figs)]) == 0
+    text = capsys.readouterr().out
+    assert "plants exceeding the roll limit [%]" in text and "checks:" in text
+    with np.load(out) as f:
+        assert f["with_roll_s"].shape[0] == N_PLANTS
+        assert f["level"].shape == (N_PLANTS, 28)
+        np.testing.assert_allclose(f["with_peak_roll_s"], ic_eval.adapted.peak_roll_s)
+        meta = json.loads(str(f["metadata"]))
+    assert meta["checks"] == ic_eval.checks() and meta["roll_limit_deg"] == 4.0
+    assert (figs / "fig7_ic_speed_adaptation.png").stat().st_size > 10_000
+    assert (figs / "increasing-curve_adaptation_summary.png").stat().st_size > 10_000
+
+
+def test_warn_cli_rejects_bad_input_with_the_unit(capsys):
+    from jaxtruck.cli import main
+
+    assert main(["warn", "--roll-limit", "-1"]) == 2
+    assert "[deg]" in capsys.readouterr().err
+    assert main(["warn", "--ltr-limit", "1.5"]) == 2
+    assert "[-]" in capsys.readouterr().err
+    assert main(["warn", "--eps", "15"]) == 2
+    assert main(["warn", "--indicators", "pitch"]) == 2
+    assert "indicators" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------- the issue's evaluation
@@ -152,3 +186,42 @@ def test_issue_evaluation_50_plants():
                   adaptation=SpeedAdaptation(indicators=LANE_DEPARTURE))
     assert ot.checks(max_delay=0.2)["completes within the delay"]
     assert ot.adapted.lane_events.sum() < ot.baseline.lane_events.sum()
+
+
+SHARDED = """
+import sys, jax
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+import jaxtruck as jt
+from jaxtruck.adaptation import adapt
+from jaxtruck.distributions import Uniform
+from jaxtruck.sensitivity import PAPER_PARAMETERS
+assert jax.device_count() == 2
+p = jt.TruckParams.nominal()
+dist = Uniform.relative(p, PAPER_PARAMETERS, 0.15)
+plants = dist.sample(jax.random.key(1), 3)  # odd: the last device's lane is padding
+models = dist.sample(jax.random.key(2), 6)
+run = adapt(jt.TractorSemitrailer(), jt.increasing_curve(), plants, models, nominal=p)
+np.savez(sys.argv[1], command=run.command, roll_s=run.state("roll_s"), level=run.level)
+"""
+
+
+@pytest.mark.slow
+def test_two_devices_give_the_same_adapted_runs(tmp_path):
+    """The plants split over two host devices (shard_map) give the runs of one device."""
+    import os
+    import subprocess
+    import sys
+
+    out = tmp_path / "two.npz"
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    r = subprocess.run([sys.executable, "-c", SHARDED, str(out)], env=env, capture_output=True,
+                       text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    plants = DIST.sample(jax.random.key(1), 3)
+    models = DIST.sample(jax.random.key(2), 6)
+    run = adapt(MODEL, jt.increasing_curve(), plants, models, nominal=P)
+    with np.load(out) as f:
+        np.testing.assert_array_equal(f["level"], run.level)
+        np.testing.assert_allclose(f["command"], run.command, rtol=1e-10)
+        np.testing.assert_allclose(f["roll_s"], run.state("roll_s"), atol=1e-10)
