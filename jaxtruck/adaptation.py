@@ -482,7 +482,8 @@ class Evaluation(eqx.Module):
             ("plants exceeding the roll limit [%]", *both(lambda o: pct(o.roll_exceeded))),
             ("plants exceeding the LTR limit [%]", *both(lambda o: pct(o.exceeded[:, 2]))),
             ("peak |LTR| / limit, mean [-]", *both(lambda o: np.mean(o.peak[ok, 2]))),
-            ("roll-rate sign changes, mean [-]", *both(lambda o: np.mean(o.oscillations[ok]))),
+            (f"roll-rate sign changes above {deg * self.oscillation_threshold:.3g} deg/s, "
+             f"mean [-]", *both(lambda o: np.mean(o.oscillations[ok]))),
             ("plants with a lane departure [%]", *both(lambda o: pct(o.lane_events > 0))),
             ("lane-departure events, total [-]", *both(lambda o: float(o.lane_events[ok].sum()))),
             ("lowest speed, mean [km/h]", *both(lambda o: 3.6 * np.mean(o.min_speed[ok]))),
