@@ -27,7 +27,7 @@ ALLOWED = {
     "warning": {"params", "simulate"},
     "adaptation": {"controllers", "distributions", "ensemble", "model", "params", "scenarios",
                    "simulate", "warning"},
-    "io": {"params"},
+    "io": {"params", "model", "state"},
     "plotting": set(),
 }
 
