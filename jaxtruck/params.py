@@ -285,6 +285,10 @@ class TruckParams(eqx.Module):
         """The SI unit of the parameter `name`."""
         return _resolve(self, name)[2].metadata["unit"]
 
+    def rule_of(self, name: str) -> str:
+        """The validation rule of the parameter `name`: `finite`, `nonneg` or `positive`."""
+        return _resolve(self, name)[2].metadata["check"]
+
     def update(self, overrides: dict[str, float] | Sequence[str]) -> "TruckParams":
         """Apply `{"trailer.m": 35000}` or `["trailer.m=35000", ...]`, then validate."""
         if not isinstance(overrides, dict):

@@ -28,6 +28,7 @@ ALLOWED = {
     "adaptation": {"controllers", "distributions", "ensemble", "model", "params", "scenarios",
                    "simulate", "warning"},
     "io": {"params", "model", "state"},
+    "estimation": {"controllers", "model", "params", "scenarios", "simulate", "state"},
     "plotting": set(),
 }
 

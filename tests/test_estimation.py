@@ -1,0 +1,105 @@
+"""The prediction-error method: transforms, fit %, and recovery of parameters from synthetic
+recordings (work in progress of issue 7: the fits are slow-marked until their compile time is
+cut)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxtruck as jt
+from jaxtruck.estimation import Experiment, Transform, fit, fit_percent, signal_scales
+from jaxtruck.io import Recording
+from jaxtruck.simulate import trajectory_columns
+
+
+P = jt.TruckParams.nominal()
+MODEL = jt.TractorSemitrailer()
+MEASURED = ("vx", "yaw_rate_t", "yaw_rate_s", "roll_t", "roll_s", "ay_t", "ay_s",
+            "articulation")
+
+
+def test_transform_round_trip_and_scaling():
+    names = ("axles.trailer.C_alpha", "tractor.x_G", "axles.front.c")
+    tf = Transform.around(P, names)
+    assert tf.log == (True, False, False)  # positive -> log; finite / nonneg -> affine
+    theta = jnp.array([np.log(1.3), 0.2, -0.1])
+    v = tf.to_values(theta)
+    np.testing.assert_allclose(v, np.asarray(P.values(names)) * np.array([1.3, 1.2, 0.9]),
+                               rtol=1e-12)
+    np.testing.assert_allclose(tf.to_theta(v), theta, atol=1e-12)
+    np.testing.assert_allclose(tf.to_values(jnp.zeros(3)), P.values(names), rtol=1e-15)
+    with pytest.raises(jt.ParameterError, match="twice"):
+        Transform.around(P, ("trailer.m", "trailer.m"))
+    with pytest.raises(jt.ParameterError):
+        Transform.around(P, ("trailer.mass",))
+
+
+def test_fit_percent_is_matlabs_compare():
+    t = np.linspace(0.0, 1.0, 101)
+    y = np.stack([np.sin(6 * t), t], axis=1)
+    assert np.allclose(fit_percent(y, y, np.ones_like(y, bool)), 100.0)
+    mean = np.broadcast_to(y.mean(axis=0), y.shape)
+    assert np.allclose(fit_percent(y, mean, np.ones_like(y, bool)), 0.0)
+    # 10 % of the deviation from the mean everywhere: 90 %
+    assert np.allclose(fit_percent(y, y + 0.1 * (mean - y), np.ones_like(y, bool)), 90.0)
+    mask = np.ones_like(y, bool)
+    mask[:50, 0] = False
+    bad = y.copy()
+    bad[:50, 0] = 1e6  # masked samples do not count
+    assert np.isclose(fit_percent(y, bad, mask)[0], 100.0)
+
+
+def _recording(sc, name, params=P, dt=0.02):
+    tr = jt.simulate(MODEL, sc, params, ts=np.arange(0.0, sc.duration + 1e-9, dt))
+    c = trajectory_columns(tr, params)
+    return Recording(t=c["t"], columns={k: c[k] for k in ("delta_f", "kappa_left",
+                                                            "kappa_right", *MEASURED)},
+                     name=name)
+
+
+def test_experiment_from_recording_masks_nan_and_scales():
+    t = np.linspace(0.0, 1.0, 11)
+    rec = Recording(t=t, columns={"delta_f": 0 * t, "v_target": 10 + 0 * t,
+                                  "vx": np.where(t > 0.5, np.nan, 10 + t)})
+    e = Experiment.from_recording(rec)
+    assert e.speed_controlled and float(e.v0) == 10.0
+    assert int(np.asarray(e.mask).sum()) == 6 and np.all(np.isfinite(np.asarray(e.y)))
+    np.testing.assert_allclose(signal_scales([e])["vx"], np.std(10 + t[:6]))
+    no_speed = Recording(t=t, columns={"delta_f": 0 * t, "kappa_left": 0 * t,
+                                       "kappa_right": 0 * t, "roll_s": 0 * t})
+    with pytest.raises(ValueError, match="initial speed"):
+        Experiment.from_recording(no_speed)
+
+
+V = 60 / 3.6
+SINE = jt.Scenario(name="sine", duration=6.0, speed=V, dt_save=0.02,
+                   controller=jt.SteerWithSpeedControl(jt.Sine(0.03, 0.5, 0.5), jt.Constant(V)))
+RAMP = jt.ramp_steer(speed_kmh=60, delta_final_deg=4.0, duration=5.0, dt_save=0.02)
+FREE = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha", "trailer.h",
+        "trailer.Ixx", "trailer.Izz", "tractor.Izz", "axles.trailer.k_arb", "axles.trailer.c")
+
+
+@pytest.mark.slow
+def test_noise_free_recovery_of_nine_parameters_started_30_percent_off():
+    """The issue's check: 8 or more free parameters started 30 % off, recovered to 0.5 %
+    (Levenberg-Marquardt, output error, two runs; about 2 minutes)."""
+    exps = [Experiment.from_recording(_recording(sc, sc.name)) for sc in (SINE, RAMP)]
+    factors = jnp.array([1.3, 0.7, 1.3, 0.7, 1.3, 0.7, 1.3, 0.7, 1.3])
+    start = P.with_values(FREE, P.values(FREE) * factors)
+    r = fit(MODEL, start, exps, FREE, method="lm", steps=80)
+    assert r.success
+    err = r.values / np.asarray(P.values(FREE)) - 1
+    assert np.abs(err).max() < 0.005, dict(zip(FREE, err))
+    assert all(f > 99.0 for run in r.fit.values() for f in run.values()), r.fit
+    assert np.all(np.isfinite(r.std)) and r.loss_history[-1] < 1e-6 * r.loss_history[0]
+
+
+@pytest.mark.slow
+def test_a_parameter_the_data_cannot_see_is_flagged():
+    """Trailer pitch inertia with no pitch excitation (constant speed): flagged."""
+    exps = [Experiment.from_recording(_recording(SINE, "sine"))]
+    free = ("axles.trailer.C_alpha", "trailer.Iyy")
+    start = P.with_values(free, P.values(free) * jnp.array([1.1, 1.3]))
+    r = fit(MODEL, start, exps, free, method="lm", steps=40)
+    assert not r.unidentifiable[0] and r.unidentifiable[1]
+    assert abs(r.values[0] / float(P.get(free[0])) - 1) < 0.005
