@@ -1,4 +1,5 @@
-"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn` and `params`."""
+"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn`, `make-data` and
+`params`."""
 
 import argparse
 import sys
@@ -419,6 +420,42 @@ WARN_LAYOUT = (
     "[s] when it reached the route's end; active_indicators: those the supervisor acted on.")
 
 
+def _cmd_make_data(args):
+    import jax
+
+    from .estimation import MANOEUVRES, synthetic_recording
+    from .io import save_params, save_recording
+    from .model import TractorSemitrailer
+
+    params = _params(args)
+    names = MANOEUVRES if args.manoeuvres == "all" else tuple(
+        m.strip() for m in args.manoeuvres.split(",") if m.strip())
+    unknown = [m for m in names if m not in MANOEUVRES]
+    if unknown or not names:
+        print(f"jaxtruck: error: unknown --manoeuvres {unknown}; known: {', '.join(MANOEUVRES)}",
+              file=sys.stderr)
+        return 2
+    if not args.dt > 0:
+        print(f"jaxtruck: error: --dt must be > 0 [s], got {args.dt}", file=sys.stderr)
+        return 2
+    from pathlib import Path
+
+    out = Path(args.out)
+    model = TractorSemitrailer()
+    keys = jax.random.split(jax.random.key(args.seed), len(names))
+    recs = [synthetic_recording(model, params, m, key=k, dt=args.dt,
+                                noise={} if args.noise_free else None)
+            for m, k in zip(names, keys)]
+    for rec in recs:  # everything simulated first: a failure writes nothing
+        rec.meta.update(seed=args.seed, generator="jaxtruck make-data")
+    for rec in recs:
+        path = save_recording(rec, out / f"{rec.name}.{args.format}")
+        print(f"wrote {path} ({len(rec.t)} samples, {', '.join(rec.measured)})")
+    save_params(params, out / "true_params.toml")
+    print(f"wrote {out / 'true_params.toml'}")
+    return 0
+
+
 def _time_at(t, s, s_end):
     """The first time [s] at which the arc length `s` reaches `s_end` (the last time if never)."""
     import numpy as np
@@ -714,6 +751,24 @@ def main(argv=None) -> int:
     wa.add_argument("--plot", metavar="DIR", help="write Fig 7 and the summary figure into DIR")
     add_solver(wa, 1e-6, 1e-8)
     wa.set_defaults(func=_cmd_warn)
+
+    md = sub.add_parser(
+        "make-data", help="synthetic recordings of identification manoeuvres with noise",
+        description="Simulate manoeuvres with the (true) parameters and write one recording "
+                    "per manoeuvre (inputs delta_f, kappa_left, kappa_right; measured vx, "
+                    "yaw_rate_t, yaw_rate_s, roll_t, roll_s, ay_t, ay_s, articulation with "
+                    "white noise: 0.01 m/s, 0.002 rad/s, 0.05 deg, 0.05 m/s^2) and "
+                    "true_params.toml into --out.")
+    add_params(md)
+    md.add_argument("--out", required=True, metavar="DIR")
+    md.add_argument("--manoeuvres", default="all",
+                    help="comma-separated: ramp-steer, sine-steer, lane-change, acceleration, "
+                         "increasing-curve, overtake (default all)")
+    md.add_argument("--seed", type=int, default=0, help="noise seed")
+    md.add_argument("--dt", type=float, default=0.02, help="sample interval [s]")
+    md.add_argument("--noise-free", action="store_true", help="no measurement noise")
+    md.add_argument("--format", default="npz", choices=["npz", "csv"])
+    md.set_defaults(func=_cmd_make_data)
 
     pp = sub.add_parser("params", help="print the (nominal or given) parameters as TOML")
     add_params(pp)

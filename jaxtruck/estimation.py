@@ -365,3 +365,82 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
                      start=np.asarray(transform.start), params=fitted, std=std, covariance=cov,
                      correlation=corr, unidentifiable=flag, fit=fits, loss_history=history,
                      steps=n_steps, seconds=seconds, method=method, success=success)
+
+
+# ------------------------------------------------------------------ synthetic recordings
+NOISE = {"vx": 0.01, "vy": 0.01, "yaw_rate_t": 0.002, "yaw_rate_s": 0.002,
+         "roll_rate_t": 0.002, "roll_rate_s": 0.002, "roll_t": np.radians(0.05),
+         "roll_s": np.radians(0.05), "articulation": np.radians(0.05), "ay_t": 0.05,
+         "ay_s": 0.05}
+"""White measurement noise (standard deviation, SI units) of `synthetic_recording`: speed
+0.01 m/s, rates 0.002 rad/s, roll and articulation angles 0.05 deg, lateral accelerations
+0.05 m/s^2."""
+
+RECORDED = ("vx", "yaw_rate_t", "yaw_rate_s", "roll_t", "roll_s", "ay_t", "ay_s",
+            "articulation")
+"""The signals a synthetic recording measures by default."""
+
+
+def _window_sine(amplitude, frequency, t_start, periods, t):
+    phase = 2 * np.pi * frequency * (t - t_start)
+    on = (t >= t_start) & (phase <= 2 * np.pi * periods)
+    return np.where(on, amplitude * np.sin(phase), 0.0)
+
+
+def manoeuvre(name: str, *, speed_kmh: float = 60.0) -> Scenario:
+    """A named identification manoeuvre: `ramp-steer` (delta_f 0 to 4 deg over 5 s),
+    `sine-steer` (1.7 deg at 0.5 Hz for 6 s), `lane-change` (one 0.4 Hz period of 2.3 deg,
+    8 s), `acceleration` (straight, target speed up 20 km/h over 6 s, 8 s), each at
+    `speed_kmh` with the PI slip controller; `increasing-curve` and `overtake` (the closed-loop
+    scenarios at their own speeds)."""
+    from .controllers import Constant, Ramp, Sine
+
+    v = speed_kmh / 3.6
+    t = np.arange(0.0, 10.0 + 1e-9, 0.01)
+    drivers = {
+        "ramp-steer": (5.0, SteerWithSpeedControl(Ramp(np.radians(4.0), 5.0), Constant(v))),
+        "sine-steer": (6.0, SteerWithSpeedControl(Sine(0.03, 0.5, 0.5), Constant(v))),
+        "lane-change": (8.0, SteerWithSpeedControl(
+            Sampled(t, _window_sine(0.04, 0.4, 1.0, 1.0, t)), Constant(v))),
+        "acceleration": (8.0, SteerWithSpeedControl(Constant(0.0), Sampled(
+            t, v + np.clip((t - 1.0) / 6.0, 0.0, 1.0) * 20 / 3.6))),
+    }
+    if name in drivers:
+        duration, ctrl = drivers[name]
+        return Scenario(name=name, duration=duration, speed=v, controller=ctrl)
+    if name in ("increasing-curve", "overtake"):
+        from .scenarios import get_scenario
+
+        return get_scenario(name)
+    raise ValueError(f"unknown manoeuvre {name!r}; known: ramp-steer, sine-steer, lane-change, "
+                     f"acceleration, increasing-curve, overtake")
+
+
+MANOEUVRES = ("ramp-steer", "sine-steer", "lane-change", "acceleration", "increasing-curve",
+              "overtake")
+
+
+def synthetic_recording(model: TractorSemitrailer, params: TruckParams, name: str, *,
+                        key, dt: float = 0.02, measured: Sequence[str] = RECORDED,
+                        noise: dict | None = None, speed_kmh: float = 60.0):
+    """Simulate the manoeuvre `name` with the "true" `params` and record it: the applied
+    inputs (delta_f, drive slips) sampled every `dt` [s], and the `measured` signals with white
+    noise of `noise` (default `NOISE`; `{}` for none), drawn with `key`. Returns an
+    `io.Recording` whose `meta` names the manoeuvre, noise levels and key."""
+    from .io import Recording
+    from .simulate import trajectory_columns
+
+    noise = NOISE if noise is None else noise
+    sc = manoeuvre(name, speed_kmh=speed_kmh)
+    ts = np.arange(0.0, sc.duration + 1e-9, dt)
+    tr = simulate(model, sc, params, ts=ts)
+    cols = trajectory_columns(tr, params)
+    out = {k: cols[k] for k in ("delta_f", "kappa_left", "kappa_right")}
+    keys = jax.random.split(key, len(measured))
+    for k, m in zip(keys, measured):
+        sd = float(noise.get(m, 0.0))
+        e = np.asarray(jax.random.normal(k, (len(ts),))) * sd if sd else 0.0
+        out[m] = cols[m] + e
+    meta = {"manoeuvre": name, "noise": {m: float(noise.get(m, 0.0)) for m in measured},
+            "v0": float(cols["vx"][0]), "dt": dt}
+    return Recording(t=cols["t"], columns=out, name=name, meta=meta)

@@ -103,3 +103,55 @@ def test_a_parameter_the_data_cannot_see_is_flagged():
     r = fit(MODEL, start, exps, free, method="lm", steps=40)
     assert not r.unidentifiable[0] and r.unidentifiable[1]
     assert abs(r.values[0] / float(P.get(free[0])) - 1) < 0.005
+
+
+def test_synthetic_recording_has_the_documented_noise():
+    import jax
+
+    from jaxtruck.estimation import NOISE, synthetic_recording
+
+    key = jax.random.key(7)
+    noisy = synthetic_recording(MODEL, P, "sine-steer", key=key)
+    clean = synthetic_recording(MODEL, P, "sine-steer", key=key, noise={})
+    for name in ("delta_f", "kappa_left", "kappa_right"):
+        np.testing.assert_array_equal(noisy.columns[name], clean.columns[name])
+    for name in noisy.measured:
+        e = noisy.columns[name] - clean.columns[name]
+        assert abs(np.std(e) / NOISE[name] - 1) < 0.2, name  # 301 samples
+        assert abs(np.mean(e)) < 4 * NOISE[name] / np.sqrt(e.size), name  # white, zero mean
+    assert noisy.meta["noise"]["roll_s"] == pytest.approx(np.radians(0.05))
+
+
+def test_the_shipped_data_set():
+    """data/synthetic: the six manoeuvres of data/make_synthetic.sh, under 1 MB, with the
+    truth beside it."""
+    from pathlib import Path
+
+    from jaxtruck.estimation import MANOEUVRES
+    from jaxtruck.io import load_dataset, load_params
+
+    root = Path(__file__).parent.parent / "data" / "synthetic"
+    runs = load_dataset(root)
+    assert sorted(r.name for r in runs) == sorted(MANOEUVRES)
+    assert sum(f.stat().st_size for f in root.iterdir()) < 1_000_000
+    assert all(r.meta["seed"] == 0 and r.meta["dt"] == 0.02 for r in runs)
+    truth = load_params(root / "true_params.toml")
+    assert float(truth.get("trailer.h")) == pytest.approx(1.05 * float(P.get("trailer.h")))
+    script = (root.parent / "make_synthetic.sh").read_text()
+    assert "--seed 0" in script and "trailer.h=2.0475" in script
+    exps = [Experiment.from_recording(r) for r in runs]
+    assert all(float(e.v0) > 10 for e in exps)
+
+
+def test_make_data_cli_writes_loadable_recordings_or_nothing(tmp_path):
+    from jaxtruck.cli import main
+    from jaxtruck.io import load_dataset, load_params
+
+    out = tmp_path / "d"
+    assert main(["make-data", "--out", str(out), "--manoeuvres", "nope"]) == 2
+    assert not out.exists()
+    assert main(["make-data", "--out", str(out), "--manoeuvres", "sine-steer", "--format",
+                 "csv", "--seed", "7"]) == 0
+    (run,) = load_dataset(out)
+    assert run.name == "sine-steer" and len(run.t) == 301
+    assert float(load_params(out / "true_params.toml").trailer.m) == float(P.trailer.m)
