@@ -221,9 +221,11 @@ class FitResult:
     - `names`, `values` `(k,)` (SI), `start` `(k,)`, `params` (the fitted `TruckParams`);
     - `std` `(k,)` standard errors (SI), `covariance` `(k, k)`, `correlation` `(k, k)`, from
       sigma^2 (J^T J)^-1 with sigma^2 = sum r^2 / (N - k) (r the scaled residuals, J = dr/dp);
-    - `unidentifiable` `(k,)`: relative standard error above `rel_std_max` (default 0.5), or a
-      correlation magnitude above `corr_max` (0.99) with another parameter, or J^T J singular
-      in its direction;
+    - `unidentifiable` `(k,)`: a standard error above `rel_std_max` (default 0.5) times the
+      start value (relative to the estimate, a parameter the data cannot see can wander far
+      and still look precise: trailer pitch inertia on a constant-speed sine steer went to 31x
+      its true value with a 31 % "relative" error), or a correlation magnitude above
+      `corr_max` (0.99) with another parameter, or J^T J singular in its direction;
     - `fit` {run: {signal: fit %}}; `loss_history` (per step); `steps`, `seconds`, `method`,
       `success`.
     """
@@ -269,8 +271,8 @@ def _uncertainty(problem: Problem, theta, r, J, rel_std_max, corr_max):
     d = np.where(std > 0, std, 1.0)
     corr = cov / np.outer(d, d)
     np.fill_diagonal(corr, 1.0)
-    values = np.asarray(problem.transform.to_values(theta))
-    rel = std / np.where(values != 0, np.abs(values), 1.0)
+    start = np.abs(np.asarray(problem.transform.start))
+    rel = std / np.where(start != 0, start, 1.0)  # against the user's scale of the parameter
     off = np.abs(corr - np.eye(k))
     flag = blind | (rel > rel_std_max) | (off.max(axis=1) > corr_max)
     return np.where(blind, np.inf, std), cov, corr, flag

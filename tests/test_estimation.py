@@ -96,13 +96,20 @@ def test_noise_free_recovery_of_nine_parameters_started_30_percent_off():
 
 @pytest.mark.slow
 def test_a_parameter_the_data_cannot_see_is_flagged():
-    """Trailer pitch inertia with no pitch excitation (constant speed): flagged."""
-    exps = [Experiment.from_recording(_recording(SINE, "sine"))]
+    """Trailer pitch inertia with no pitch excitation (a sine steer at constant speed, noise
+    at the documented levels): flagged, while the trailer cornering stiffness is estimated
+    within 3 standard errors."""
+    import jax
+
+    from jaxtruck.estimation import synthetic_recording
+
+    exps = [Experiment.from_recording(synthetic_recording(MODEL, P, "sine-steer",
+                                                          key=jax.random.key(1)))]
     free = ("axles.trailer.C_alpha", "trailer.Iyy")
     start = P.with_values(free, P.values(free) * jnp.array([1.1, 1.3]))
     r = fit(MODEL, start, exps, free, method="lm", steps=40)
     assert not r.unidentifiable[0] and r.unidentifiable[1]
-    assert abs(r.values[0] / float(P.get(free[0])) - 1) < 0.005
+    assert abs(r.values[0] - float(P.get(free[0]))) < 3 * r.std[0]
 
 
 def test_synthetic_recording_has_the_documented_noise():
