@@ -1,5 +1,5 @@
-"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn`, `make-data` and
-`params`."""
+"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn`, `make-data`, `fit`
+and `params`."""
 
 import argparse
 import sys
@@ -456,6 +456,105 @@ def _cmd_make_data(args):
     return 0
 
 
+def _cmd_fit(args):
+    import numpy as np
+
+    from .estimation import Experiment, expand_free, fit, predictions
+    from .io import RecordingError, load_dataset, save_json, save_params
+    from .model import TractorSemitrailer
+
+    params = _params(args)
+    try:
+        runs = load_dataset(args.data)
+        free = expand_free(params, args.free)
+    except RecordingError as e:
+        print(f"jaxtruck: error: {e}", file=sys.stderr)
+        return 2
+    holdout = [h.strip() for h in args.holdout.split(",") if h.strip()]
+    unknown = [h for h in holdout if h not in {r.name for r in runs}]
+    if unknown:
+        print(f"jaxtruck: error: --holdout names runs that are not in the data: {unknown}; "
+              f"runs: {', '.join(r.name for r in runs)}", file=sys.stderr)
+        return 2
+    if args.loss != "output-error":
+        print("jaxtruck: error: --loss multiple-shooting is not implemented yet (issue 7 in "
+              "progress); use output-error", file=sys.stderr)
+        return 2
+    try:
+        train = [Experiment.from_recording(r) for r in runs if r.name not in holdout]
+        test = [Experiment.from_recording(r) for r in runs if r.name in holdout]
+    except ValueError as e:
+        print(f"jaxtruck: error: {e}", file=sys.stderr)
+        return 2
+    if not train:
+        print("jaxtruck: error: every run is held out: nothing to fit", file=sys.stderr)
+        return 2
+    model = TractorSemitrailer()
+    print(f"fitting {len(free)} parameters ({', '.join(free)}) to {len(train)} runs "
+          f"({', '.join(e.name for e in train)}) by {args.method}"
+          + (f"; held out: {', '.join(holdout)}" if holdout else ""))
+
+    def progress(step, loss):
+        if args.progress:
+            sys.stderr.write(f"\rstep {step}: loss {loss:.6g}")
+            sys.stderr.flush()
+
+    t0 = time.perf_counter()
+    res = fit(model, params, train, free, method=args.method, steps=args.steps,
+              progress=progress, solve=dict(rtol=args.rtol, atol=args.atol))
+    if args.progress:
+        sys.stderr.write("\n")
+    seconds = time.perf_counter() - t0
+    held = {}
+    if test:
+        from .estimation import fits
+
+        held = fits(model, res.params, test, rtol=args.rtol, atol=args.atol)
+    width = max(len(n) for n in free)
+    print(f"\n{'parameter':{width}}  {'start':>12}  {'estimate':>12}  {'std error':>10}  "
+          f"flag")
+    for i, n in enumerate(free):
+        print(f"{n:{width}}  {res.start[i]:12.6g}  {res.values[i]:12.6g}  {res.std[i]:10.3g}  "
+              + ("UNIDENTIFIABLE" if res.unidentifiable[i] else ""))
+    for title, table in (("fit % (training runs)", res.fit), ("fit % (held-out runs)", held)):
+        if table:
+            print(f"\n{title}:")
+            for run, row in table.items():
+                print(f"  {run}: " + ", ".join(f"{k} {v:.1f}" for k, v in row.items()))
+    print(f"\n{res.steps} steps, loss {res.loss_history[0]:.6g} -> {res.loss_history[-1]:.6g}, "
+          f"{seconds:.1f} s, {'converged' if res.success else 'NOT converged'}")
+    report = {"names": list(free), "start": res.start.tolist(), "values": res.values.tolist(),
+              "std": res.std.tolist(), "correlation": res.correlation.tolist(),
+              "covariance": res.covariance.tolist(),
+              "unidentifiable": [bool(f) for f in res.unidentifiable],
+              "units": {n: params.unit_of(n) for n in free}, "fit_train": res.fit,
+              "fit_holdout": held, "loss_history": res.loss_history, "steps": res.steps,
+              "method": args.method, "loss": args.loss, "success": res.success,
+              "seconds": seconds, "data": str(args.data), "holdout": holdout,
+              "solver": {"name": "Tsit5", "rtol": args.rtol, "atol": args.atol},
+              "versions": _versions()}
+    if args.out:
+        save_params(res.params, args.out)
+        print(f"wrote {args.out}")
+    if args.report:
+        save_json(args.report, report)
+        print(f"wrote {args.report}")
+    if args.plot:
+        from .plotting import plot_fit
+
+        exps = train + test
+        start_pred = predictions(model, params, exps, rtol=args.rtol, atol=args.atol)
+        fit_pred = predictions(model, res.params, exps, rtol=args.rtol, atol=args.atol)
+        figs = {}
+        for e, y0, y1 in zip(exps, start_pred, fit_pred):
+            y = np.where(np.asarray(e.mask), np.asarray(e.y), np.nan)
+            figs[f"fit_{e.name}"] = plot_fit(
+                np.asarray(e.t), y, y0, y1, e.measured,
+                title=f"{e.name} ({'held out' if e.name in holdout else 'training'})")
+        _save_figures(args.plot, figs)
+    return 0
+
+
 def _time_at(t, s, s_end):
     """The first time [s] at which the arc length `s` reaches `s_end` (the last time if never)."""
     import numpy as np
@@ -769,6 +868,30 @@ def main(argv=None) -> int:
     md.add_argument("--noise-free", action="store_true", help="no measurement noise")
     md.add_argument("--format", default="npz", choices=["npz", "csv"])
     md.set_defaults(func=_cmd_make_data)
+
+    ft = sub.add_parser(
+        "fit", help="fit parameters to recorded runs (prediction-error method)",
+        description="Fit the --free parameters (dotted names, or the groups tyres, suspension, "
+                    "inertias, cog) of the start parameters (--params / --set, default "
+                    "nominal) to the recordings in --data (a file or a directory; see "
+                    "jaxtruck.io.RECORDING_DOC), holding out the runs named in --holdout. "
+                    "Writes the fitted parameters as TOML and a JSON report (estimates, "
+                    "standard errors, correlations, unidentifiable flags, fit % on the "
+                    "training and held-out runs, loss history).")
+    add_params(ft)
+    ft.add_argument("--data", required=True, metavar="DIR_OR_FILE")
+    ft.add_argument("--free", required=True, help="comma-separated names or groups")
+    ft.add_argument("--method", default="lm", choices=["lm", "lbfgs", "adam"])
+    ft.add_argument("--loss", default="output-error",
+                    choices=["output-error", "multiple-shooting"])
+    ft.add_argument("--holdout", default="", help="comma-separated run names to hold out")
+    ft.add_argument("--steps", type=int, default=100, help="optimiser steps (most)")
+    ft.add_argument("--progress", action="store_true", help="loss per step on stderr")
+    ft.add_argument("--out", metavar="FITTED.toml", help="write the fitted parameters")
+    ft.add_argument("--report", metavar="FIT.json", help="write the report")
+    ft.add_argument("--plot", metavar="DIR", help="measured vs start vs fitted, per run")
+    add_solver(ft, 1e-6, 1e-8)
+    ft.set_defaults(func=_cmd_fit)
 
     pp = sub.add_parser("params", help="print the (nominal or given) parameters as TOML")
     add_params(pp)

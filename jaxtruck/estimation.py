@@ -446,3 +446,47 @@ def synthetic_recording(model: TractorSemitrailer, params: TruckParams, name: st
     meta = {"manoeuvre": name, "noise": {m: float(noise.get(m, 0.0)) for m in measured},
             "v0": float(cols["vx"][0]), "dt": dt}
     return Recording(t=cols["t"], columns=out, name=name, meta=meta)
+
+
+# ------------------------------------------------------------------ free parameters, held-out runs
+def parameter_groups(params: TruckParams) -> dict[str, tuple[str, ...]]:
+    """Named groups of parameters for `free`: `tyres` (every group's cornering stiffness and
+    relaxation length), `suspension` (every group's spring rate, damping and anti-roll
+    stiffness), `inertias` (both units' roll and yaw inertias), `cog` (both CoG heights)."""
+    groups = params.axles.names
+    return {
+        "tyres": tuple(f"axles.{g}.{f}" for g in groups for f in ("C_alpha", "sigma")),
+        "suspension": tuple(f"axles.{g}.{f}" for g in groups for f in ("k", "c", "k_arb")),
+        "inertias": tuple(f"{u}.{f}" for u in ("tractor", "trailer") for f in ("Ixx", "Izz")),
+        "cog": ("tractor.h", "trailer.h"),
+    }
+
+
+def expand_free(params: TruckParams, spec: str | Sequence[str]) -> tuple[str, ...]:
+    """Dotted names and group names (`parameter_groups`) -> the free parameters, in order,
+    without repeats; unknown names raise `ParameterError`."""
+    items = [s.strip() for s in (spec.split(",") if isinstance(spec, str) else spec)
+             if s.strip()]
+    groups = parameter_groups(params)
+    out = []
+    for item in items:
+        for name in groups.get(item, (item,)):
+            params.get(name)  # unknown -> ParameterError naming it
+            if name not in out:
+                out.append(name)
+    return tuple(out)
+
+
+def predictions(model: TractorSemitrailer, params: TruckParams,
+                experiments: Sequence[Experiment], **solve) -> list[np.ndarray]:
+    """`[(T, m)]` the predicted signals of every run (one compiled function for all)."""
+    experiments = tuple(experiments)
+    run = eqx.filter_jit(lambda p, es: [predict(model, p, e, **solve) for e in es])
+    return [np.asarray(y) for y in run(params, experiments)]
+
+
+def fits(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Experiment],
+         **solve) -> dict:
+    """{run: {signal: fit %}} of `params` on `experiments` (e.g. held-out runs)."""
+    return {e.name: dict(zip(e.measured, fit_percent(e.y, yhat, e.mask).tolist()))
+            for e, yhat in zip(experiments, predictions(model, params, experiments, **solve))}

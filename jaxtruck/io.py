@@ -182,6 +182,12 @@ def save_npz(path: str | os.PathLike, columns: dict[str, np.ndarray], metadata: 
     return _atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
+def save_json(path: str | os.PathLike, obj) -> Path:
+    """Write `obj` as indented JSON (atomically)."""
+    text = json.dumps(obj, indent=1, sort_keys=True, default=float)
+    return _atomic(path, lambda fh: fh.write(text.encode()))
+
+
 def save_figure(fig, path: str | os.PathLike, **kwargs) -> Path:
     """Save a matplotlib figure atomically (format from the suffix)."""
     fmt = Path(path).suffix.lstrip(".") or "png"

@@ -471,3 +471,24 @@ def plot_adaptation_summary(arrays, roll_limit: float = np.radians(4.0), title: 
         if title:
             fig.suptitle(title)
     return fig
+
+
+# ------------------------------------------------------------------ parameter estimation
+def plot_fit(t, measured, start, fitted, names, title: str = ""):
+    """One run: each measured signal (dots; NaN where missing) against the prediction of the
+    start parameters (dashed) and of the fitted ones (line). `measured`, `start`, `fitted`
+    `(T, m)` in SI units, `names` the m signal names."""
+    m = len(names)
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(m, 1, figsize=(7.0, 1.6 * m + 0.6), sharex=True,
+                               constrained_layout=True, squeeze=False)
+        for j, (a, name) in enumerate(zip(ax[:, 0], names)):
+            a.plot(t, measured[:, j], ".", ms=1.5, color="0.5", label="measured")
+            a.plot(t, start[:, j], "C1--", lw=0.8, label="start")
+            a.plot(t, fitted[:, j], "C0", lw=1.0, label="fitted")
+            a.set_ylabel(name)
+        ax[0, 0].legend(loc="best", ncol=3)
+        ax[-1, 0].set_xlabel("time [s]")
+        if title:
+            fig.suptitle(title)
+    return fig

@@ -162,3 +162,25 @@ def test_make_data_cli_writes_loadable_recordings_or_nothing(tmp_path):
     (run,) = load_dataset(out)
     assert run.name == "sine-steer" and len(run.t) == 301
     assert float(load_params(out / "true_params.toml").trailer.m) == float(P.trailer.m)
+
+
+def test_fit_cli_rejects_bad_input_and_writes_nothing(tmp_path, capsys):
+    from pathlib import Path
+
+    from jaxtruck.cli import main
+
+    data = str(Path(__file__).parent.parent / "data" / "synthetic")
+    out = tmp_path / "fitted.toml"
+    args = ["fit", "--data", data, "--out", str(out)]
+    assert main([*args, "--free", "trailer.mass"]) == 2
+    assert "trailer.mass" in capsys.readouterr().err
+    assert main([*args, "--free", "tyres", "--holdout", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main([*args, "--free", "tyres", "--loss", "multiple-shooting"]) == 2
+    assert main(["fit", "--data", str(tmp_path / "missing"), "--free", "tyres"]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert not out.exists()
+    from jaxtruck.estimation import expand_free
+
+    free = expand_free(P, "tyres,trailer.h,axles.front.C_alpha")
+    assert free[:2] == ("axles.front.C_alpha", "axles.front.sigma") and len(free) == 7
