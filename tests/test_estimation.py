@@ -184,3 +184,24 @@ def test_fit_cli_rejects_bad_input_and_writes_nothing(tmp_path, capsys):
 
     free = expand_free(P, "tyres,trailer.h,axles.front.C_alpha")
     assert free[:2] == ("axles.front.C_alpha", "axles.front.sigma") and len(free) == 7
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method, steps", [("lbfgs", 60), ("adam", 150)])
+def test_optax_optimisers_recover_three_parameters(method, steps):
+    """L-BFGS and Adam (Optax, reverse-mode gradients) on a noise-free sine steer: three
+    parameters 10-20 % off come back within 0.05 % (measured: 33 L-BFGS steps, 150 Adam
+    steps at learning rate 0.02)."""
+    import jax
+
+    from jaxtruck.estimation import synthetic_recording
+
+    rec = synthetic_recording(MODEL, P, "sine-steer", key=jax.random.key(1), noise={})
+    free = ("axles.front.C_alpha", "axles.trailer.C_alpha", "trailer.h")
+    start = P.with_values(free, P.values(free) * jnp.array([1.2, 0.8, 1.1]))
+    r = fit(MODEL, start, [Experiment.from_recording(rec)], free, method=method, steps=steps,
+            learning_rate=0.02)
+    err = r.values / np.asarray(P.values(free)) - 1
+    assert r.success and np.abs(err).max() < 5e-4, err
+    assert r.loss_history[-1] < 1e-5 * r.loss_history[0]
+    assert len(r.loss_history) == r.steps + 2  # start, every step, end
