@@ -28,7 +28,8 @@ ALLOWED = {
     "adaptation": {"controllers", "distributions", "ensemble", "model", "params", "scenarios",
                    "simulate", "warning"},
     "io": {"params", "model", "state"},
-    "estimation": {"controllers", "model", "params", "scenarios", "simulate", "state"},
+    # estimation makes recordings (io's data format) of synthetic runs
+    "estimation": {"controllers", "io", "model", "params", "scenarios", "simulate", "state"},
     "plotting": set(),
 }
 
