@@ -44,7 +44,6 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
-import diffrax as dfx
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -53,7 +52,7 @@ from jax.sharding import PartitionSpec
 
 from .controllers import PathFollower, Resumed, SpeedLimited
 from .distributions import AbstractDistribution
-from .ensemble import AXIS, device_mesh, put_sharded, rollout, to_host
+from .ensemble import AXIS, device_mesh, put_sharded, rollout, status_code, to_host
 from .model import TractorSemitrailer
 from .params import ParameterError, TruckParams
 from .scenarios import Scenario
@@ -211,12 +210,6 @@ def _finite(a):
     return jnp.where(jnp.isfinite(a), a, jnp.nan)
 
 
-def _step_status(traj):
-    finite = jnp.all(jnp.isfinite(traj.x))
-    return jnp.select([traj.result == dfx.RESULTS.max_steps_reached,
-                       traj.result != dfx.RESULTS.successful, ~finite], [2, 3, 4], 0)
-
-
 def _plant(model, scenario, adaptation, nominal, models, p_true, enabled, route_end, n_decisions,
            solve):
     """One true plant through `n_decisions` decisions (traceable)."""
@@ -263,7 +256,7 @@ def _plant(model, scenario, adaptation, nominal, models, p_true, enabled, route_
                    s=tr.path.s[:-1], level=lvl, risk=risk, command=new,
                    roll_s_lower=_finite(jnp.min(jnp.where(ok[:, None], roll, jnp.inf), 0)),
                    roll_s_upper=_finite(jnp.max(jnp.where(ok[:, None], roll, -jnp.inf), 0)),
-                   roll_s_nominal=roll[0], step_status=_step_status(tr).astype(jnp.int32))
+                   roll_s_nominal=roll[0], step_status=status_code(tr).astype(jnp.int32))
         return (tr.x[-1], tr.z[-1], new), rec
 
     z0 = jnp.concatenate([follower.init(x0, p_true), v_free[None]])

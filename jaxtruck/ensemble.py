@@ -66,7 +66,9 @@ class Ensemble(eqx.Module):
         return {int(i): STATUS[int(s[i])] for i in np.flatnonzero(s)}
 
 
-def _status(traj: Trajectory, valid) -> jax.Array:
+def status_code(traj: Trajectory, valid=True) -> jax.Array:
+    """The `STATUS` code of one solve (`valid`: whether its parameters were in range)."""
+    valid = jnp.asarray(valid, bool)  # (~True is -2 for a Python bool)
     finite = jnp.all(jnp.isfinite(traj.x))
     return jnp.select(
         [~valid, traj.result == dfx.RESULTS.max_steps_reached,
@@ -93,7 +95,7 @@ def _batch(mesh, model, scenario, controller, params, valid, x0, ts, solve, summ
         def one(p, ok, x0, ts):
             traj = simulate(model, scenario, p, x0=x0, ts=ts, controller=controller,
                             throw=False, validate=False, **solve)
-            status = _status(traj, ok)
+            status = status_code(traj, ok)
             out = traj if summary is None else summary(traj, p)
             return _mask(out, status != 0), status
 

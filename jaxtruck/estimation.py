@@ -480,9 +480,12 @@ def expand_free(params: TruckParams, spec: str | Sequence[str]) -> tuple[str, ..
 def predictions(model: TractorSemitrailer, params: TruckParams,
                 experiments: Sequence[Experiment], **solve) -> list[np.ndarray]:
     """`[(T, m)]` the predicted signals of every run (one compiled function for all)."""
-    experiments = tuple(experiments)
-    run = eqx.filter_jit(lambda p, es: [predict(model, p, e, **solve) for e in es])
-    return [np.asarray(y) for y in run(params, experiments)]
+    return [np.asarray(y) for y in _predictions(model, params, tuple(experiments), solve)]
+
+
+@eqx.filter_jit
+def _predictions(model, params, experiments, solve):
+    return [predict(model, params, e, **solve) for e in experiments]
 
 
 def fits(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Experiment],

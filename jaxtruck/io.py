@@ -16,6 +16,7 @@ given in full (it defines the layout). Unknown keys are errors.
 """
 
 import dataclasses
+import functools
 import json
 import os
 import tempfile
@@ -216,10 +217,20 @@ RECORDING_DOC = """A recording: one run of the vehicle, as a CSV or an npz file.
 def recording_units(params: TruckParams | None = None) -> dict[str, str]:
     """{name: unit} of every column a recording may hold (for the axle layout of `params`,
     default the nominal one)."""
+    if params is None:
+        return dict(_nominal_units())
+    return _units(params)
+
+
+@functools.cache
+def _nominal_units() -> tuple:
+    return tuple(_units(TruckParams.nominal()).items())
+
+
+def _units(p: TruckParams) -> dict[str, str]:
     from .model import OUTPUT_UNITS, output_names
     from .state import INPUT_NAMES, INPUT_UNITS, state_names, state_units
 
-    p = TruckParams.nominal() if params is None else params
     units = {"t": "s", **dict(zip(INPUT_NAMES, INPUT_UNITS)), "v_target": "m/s"}
     units.update(zip(state_names(p.axles), state_units(p.axles)))
     for field, names in output_names(p).items():
