@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The shipped synthetic data set (data/synthetic/): the six identification manoeuvres of
+# The shipped synthetic data set (data/synthetic/): the seven identification manoeuvres of
 # `jaxtruck make-data`, 50 Hz, white noise at the default levels (0.01 m/s, 0.002 rad/s,
 # 0.05 deg, 0.05 m/s^2), noise seed 0, with a "true" truck that differs from the nominal one:
 # front / drive / trailer cornering stiffness x 0.9 / 1.1 / 0.92, trailer CoG height x 1.05,

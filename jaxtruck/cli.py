@@ -476,9 +476,8 @@ def _cmd_fit(args):
         print(f"jaxtruck: error: --holdout names runs that are not in the data: {unknown}; "
               f"runs: {', '.join(r.name for r in runs)}", file=sys.stderr)
         return 2
-    if args.loss != "output-error":
-        print("jaxtruck: error: --loss multiple-shooting is not implemented yet (issue 7 in "
-              "progress); use output-error", file=sys.stderr)
+    if not args.segment > 0:
+        print(f"jaxtruck: error: --segment must be > 0 s, got {args.segment}", file=sys.stderr)
         return 2
     try:
         train = [Experiment.from_recording(r) for r in runs if r.name not in holdout]
@@ -491,7 +490,7 @@ def _cmd_fit(args):
         return 2
     model = TractorSemitrailer()
     print(f"fitting {len(free)} parameters ({', '.join(free)}) to {len(train)} runs "
-          f"({', '.join(e.name for e in train)}) by {args.method}"
+          f"({', '.join(e.name for e in train)}) by {args.method}, {args.loss}"
           + (f"; held out: {', '.join(holdout)}" if holdout else ""))
 
     def progress(step, loss):
@@ -500,8 +499,9 @@ def _cmd_fit(args):
             sys.stderr.flush()
 
     t0 = time.perf_counter()
-    res = fit(model, params, train, free, method=args.method, steps=args.steps,
-              progress=progress, solve=dict(rtol=args.rtol, atol=args.atol))
+    res = fit(model, params, train, free, method=args.method, loss=args.loss,
+              segment=args.segment, steps=args.steps, progress=progress,
+              solve=dict(rtol=args.rtol, atol=args.atol))
     if args.progress:
         sys.stderr.write("\n")
     seconds = time.perf_counter() - t0
@@ -529,7 +529,9 @@ def _cmd_fit(args):
               "unidentifiable": [bool(f) for f in res.unidentifiable],
               "units": {n: params.unit_of(n) for n in free}, "fit_train": res.fit,
               "fit_holdout": held, "loss_history": res.loss_history, "steps": res.steps,
-              "method": args.method, "loss": args.loss, "success": res.success,
+              "method": args.method, "loss": args.loss,
+              "segment_s": args.segment if args.loss == "multiple-shooting" else None,
+              "success": res.success,
               "seconds": seconds, "data": str(args.data), "holdout": holdout,
               "solver": {"name": "Tsit5", "rtol": args.rtol, "atol": args.atol},
               "versions": _versions()}
@@ -854,15 +856,16 @@ def main(argv=None) -> int:
     md = sub.add_parser(
         "make-data", help="synthetic recordings of identification manoeuvres with noise",
         description="Simulate manoeuvres with the (true) parameters and write one recording "
-                    "per manoeuvre (inputs delta_f, kappa_left, kappa_right; measured vx, "
-                    "yaw_rate_t, yaw_rate_s, roll_t, roll_s, ay_t, ay_s, articulation with "
-                    "white noise: 0.01 m/s, 0.002 rad/s, 0.05 deg, 0.05 m/s^2) and "
-                    "true_params.toml into --out.")
+                    "per manoeuvre (inputs delta_f, kappa_left, kappa_right; measured the "
+                    "signals it excites: vx where the speed changes, yaw_rate_t, yaw_rate_s, "
+                    "roll_t, roll_s, ay_t, ay_s, articulation where it steers; white noise "
+                    "0.01 m/s, 0.002 rad/s, 0.05 deg, 0.05 m/s^2) and true_params.toml into "
+                    "--out.")
     add_params(md)
     md.add_argument("--out", required=True, metavar="DIR")
     md.add_argument("--manoeuvres", default="all",
-                    help="comma-separated: ramp-steer, sine-steer, lane-change, acceleration, "
-                         "increasing-curve, overtake (default all)")
+                    help="comma-separated: ramp-steer, sine-steer, lane-change, slalom, "
+                         "acceleration, increasing-curve, overtake (default all)")
     md.add_argument("--seed", type=int, default=0, help="noise seed")
     md.add_argument("--dt", type=float, default=0.02, help="sample interval [s]")
     md.add_argument("--noise-free", action="store_true", help="no measurement noise")
@@ -883,7 +886,11 @@ def main(argv=None) -> int:
     ft.add_argument("--free", required=True, help="comma-separated names or groups")
     ft.add_argument("--method", default="lm", choices=["lm", "lbfgs", "adam"])
     ft.add_argument("--loss", default="output-error",
-                    choices=["output-error", "multiple-shooting"])
+                    choices=["output-error", "multiple-shooting"],
+                    help="simulate each run from its start, or in segments of --segment "
+                         "seconds from jointly estimated states")
+    ft.add_argument("--segment", type=float, default=5.0, metavar="S",
+                    help="multiple-shooting segment length [s] (default 5)")
     ft.add_argument("--holdout", default="", help="comma-separated run names to hold out")
     ft.add_argument("--steps", type=int, default=100, help="optimiser steps (most)")
     ft.add_argument("--progress", action="store_true", help="loss per step on stderr")

@@ -23,18 +23,21 @@ parameter identification, section IV-C), with the uncertainty of the estimate.
 """
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 
 import diffrax as dfx
 import equinox as eqx
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import optax
 import optimistix as optx
 
-from .controllers import InputReplay, Sampled, SteerWithSpeedControl
+from .controllers import InputReplay, Resumed, Sampled, SteerWithSpeedControl
+from .distributions import MultivariateNormal
 from .model import TractorSemitrailer, output_names
 from .params import ParameterError, TruckParams
 from .scenarios import Scenario
@@ -91,25 +94,45 @@ def _signal_index(params: TruckParams, model: TractorSemitrailer):
     return idx
 
 
-def predict(model: TractorSemitrailer, params: TruckParams, exp: Experiment,
-            **solve) -> jax.Array:
-    """`(T, m)` the predicted signals `exp.measured` of one run, simulated from its start
-    (traceable). `solve`: `simulate` keywords."""
+def _driver(exp: Experiment):
+    """The run's recorded inputs as a controller (its state: the PI integral when speed
+    controlled, else none)."""
     if exp.speed_controlled:
-        ctrl = SteerWithSpeedControl(steer=Sampled(exp.t, exp.u[:, 0]),
+        return SteerWithSpeedControl(steer=Sampled(exp.t, exp.u[:, 0]),
                                      target=Sampled(exp.t, exp.u[:, 1]))
-    else:
-        ctrl = InputReplay(exp.t, exp.u)
-    sc = Scenario(name="recording", duration=1.0, speed=exp.v0, controller=ctrl)
+    return InputReplay(exp.t, exp.u)
+
+
+def initial_state(params: TruckParams, exp: Experiment) -> jax.Array:
+    """y(t0) `(n_x + n_z,)`: straight running at the run's initial speed, and the driver's
+    initial state (the shooting node of a run's first segment)."""
     x0 = straight_running(params, exp.v0)
-    tr = simulate(model, sc, params, x0=x0, ts=exp.t, validate=False, throw=False, **solve)
+    return jnp.concatenate([x0, _driver(exp).init(x0, params)])
+
+
+def _simulate_from(model, params, exp: Experiment, ts, y0, solve):
+    """(`(len(ts), m)` the signals `exp.measured`, y at ts[-1]) of a simulation from y0 at
+    ts[0] (traceable; ts may repeat its last value, as padding)."""
+    n = model.state_names(params).__len__()
+    ctrl = Resumed(_driver(exp), y0[n:])
+    sc = Scenario(name="recording", duration=1.0, speed=exp.v0, controller=ctrl)
     idx = _signal_index(params, model)
+    need_outputs = any(idx[name][0] != "x" for name in exp.measured)
+    tr = simulate(model, sc, params, x0=y0[:n], ts=ts, validate=False, throw=False,
+                  outputs=need_outputs, **solve)
     cols = []
     for name in exp.measured:
         field, j = idx[name]
         a = tr.x if field == "x" else getattr(tr.outputs, field)
         cols.append(a.reshape(a.shape[0], -1)[:, j])
-    return jnp.stack(cols, axis=1)
+    return jnp.stack(cols, axis=1), jnp.concatenate([tr.x[-1], tr.z[-1]])
+
+
+def predict(model: TractorSemitrailer, params: TruckParams, exp: Experiment,
+            **solve) -> jax.Array:
+    """`(T, m)` the predicted signals `exp.measured` of one run, simulated from its start
+    (output error; traceable). `solve`: `simulate` keywords."""
+    return _simulate_from(model, params, exp, exp.t, initial_state(params, exp), solve)[0]
 
 
 class Transform(eqx.Module):
@@ -168,37 +191,210 @@ def signal_scales(experiments: Sequence[Experiment]) -> dict[str, float]:
     return out
 
 
+class Segments(eqx.Module):
+    """One run cut into `n` segments of `L` sample intervals for the loss (one segment: output
+    error). Segment i starts at sample i L; its last point is the next one's first and counts
+    only there; the last segment is padded by repeating the final sample (masked out).
+
+    - `ts` `(n, L + 1)` [s], `y`, `mask` `(n, L + 1, m)` the measured signals laid out alike;
+    - `node_init` `(n, n_y)`: the start values of the shooting nodes (the states at each
+      segment's start; row 0 unused: the first segment starts from `initial_state`);
+    - `state_scale` `(n_y,)`: the nodes are `node_init + state_scale * zeta` and the
+      continuity defects are divided by it.
+    """
+
+    exp: Experiment
+    ts: jax.Array
+    y: jax.Array
+    mask: jax.Array
+    node_init: jax.Array
+    state_scale: jax.Array
+    n: int = eqx.field(static=True)
+
+    @classmethod
+    def cut(cls, exp: Experiment, segment: float | None, node_init=None, state_scale=None):
+        """`exp` in segments of about `segment` seconds (None: one segment). `node_init`
+        `(T, n_y)` the states at every sample to start the nodes from, `state_scale` `(n_y,)`
+        (both needed with more than one segment)."""
+        t = np.asarray(exp.t)
+        T = t.shape[0]
+        if segment is None:
+            L = T - 1
+        else:
+            if not segment > 0:
+                raise ValueError(f"fit: segment must be > 0 s, got {segment!r}")
+            L = max(1, int(round(segment / float(np.median(np.diff(t))))))
+            L = min(L, T - 1)
+        n = -(-(T - 1) // L)
+        idx = np.minimum(np.arange(n)[:, None] * L + np.arange(L + 1)[None, :], T - 1)
+        valid = np.zeros(idx.shape, bool)
+        valid[:, :L] = True
+        valid[-1, L] = True
+        valid &= np.concatenate([np.ones((n, 1), bool), np.diff(idx, axis=1) > 0], axis=1)
+        mask = np.asarray(exp.mask)[idx] & valid[:, :, None]
+        dtype = exp.y.dtype
+        if n > 1:
+            node_init = jnp.asarray(np.asarray(node_init)[idx[:, 0]], dtype)
+            state_scale = jnp.asarray(state_scale, dtype)
+        else:
+            node_init = jnp.zeros((1, 0), dtype)
+            state_scale = jnp.zeros((0,), dtype)
+        return cls(exp=exp, ts=jnp.asarray(t[idx], dtype), y=exp.y[idx],
+                   mask=jnp.asarray(mask), node_init=node_init, state_scale=state_scale, n=n)
+
+    @property
+    def n_nodes(self) -> int:
+        """Free node values: n_y for each segment after the first."""
+        return (self.n - 1) * self.node_init.shape[1]
+
+
 class Problem(eqx.Module):
     """The prediction-error problem: `model`, the `base` parameters (the frozen values), the
-    `transform` of the free ones, the `experiments` and the signal `scales`."""
+    `transform` of the free ones, the `runs` (`Segments`), the signal `scales` and the weight
+    of the continuity defects. The unknowns `w` are theta (the free parameters, see
+    `Transform`) followed by every run's node offsets zeta (multiple shooting only)."""
 
     model: TractorSemitrailer
     base: TruckParams
     transform: Transform
-    experiments: tuple[Experiment, ...]
-    scales: tuple[tuple[float, ...], ...] = eqx.field(static=True)  # per run, per signal
+    runs: tuple[Segments, ...]
+    scales: tuple[jax.Array, ...]  # per run `(m,)`: the signal scales
+    defect_weight: float = eqx.field(static=True, default=100.0)
+    n_learn: int = eqx.field(static=True, default=0)  # weights of `model.learned` in w
 
-    def params(self, theta) -> TruckParams:
-        return self.base.with_values(self.transform.names, self.transform.to_values(theta))
+    @property
+    def experiments(self) -> tuple[Experiment, ...]:
+        return tuple(r.exp for r in self.runs)
 
-    def residuals(self, theta, **solve) -> jax.Array:
-        """The flat residual vector: masked, scaled errors of every run (NaN predictions of a
-        failed solve become large residuals, never NaN)."""
-        p = self.params(theta)
+    @property
+    def k(self) -> int:
+        return len(self.transform.names)
+
+    @property
+    def n_unknowns(self) -> int:
+        return self.k + self.n_learn + sum(r.n_nodes for r in self.runs)
+
+    def params(self, w) -> TruckParams:
+        return self.base.with_values(self.transform.names, self.transform.to_values(w[:self.k]))
+
+    def model_at(self, w) -> TractorSemitrailer:
+        """The model with the learned residual's weights `w[k:k + n_learn]` (when learning)."""
+        if self.n_learn == 0:
+            return self.model
+        arrays, rest = eqx.partition(self.model.learned, eqx.is_inexact_array)
+        unravel = jax.flatten_util.ravel_pytree(arrays)[1]
+        learned = eqx.combine(unravel(w[self.k:self.k + self.n_learn]), rest)
+        return eqx.tree_at(lambda m: m.learned, self.model, learned)
+
+    def _zetas(self, w):
+        """Per run `(n, n_y)` node offsets, row 0 zero."""
+        out, start = [], self.k + self.n_learn
+        for r in self.runs:
+            z = w[start:start + r.n_nodes].reshape(r.n - 1, r.node_init.shape[1])
+            out.append(jnp.concatenate([jnp.zeros_like(r.node_init[:1]), z]))
+            start += r.n_nodes
+        return out
+
+    def _segment(self, run: Segments, solve):
+        """(g, zeta_i, i, ts_i) -> (signals `(L + 1, m)`, y at the segment's end), g the
+        global unknowns (theta, then the learned weights)."""
+        def f(g, zeta, i, ts):
+            p = self.params(g)
+            first = initial_state(p, run.exp)
+            y0 = first if run.n == 1 else jnp.where(
+                i == 0, first, run.node_init[i] + run.state_scale * zeta)
+            return _simulate_from(self.model_at(g), p, run.exp, ts, y0, solve)
+        return f
+
+    def _run_residuals(self, run, s, sig, y_end, zeta):
+        s = jnp.asarray(s, run.y.dtype)
+        err = (sig - run.y) / s
+        out = jnp.where(run.mask, jnp.where(jnp.isfinite(err), err, 1e3), 0.0).reshape(-1)
+        if run.n == 1:
+            return out
+        nxt = run.node_init[1:] + run.state_scale * zeta[1:]
+        d = (y_end[:-1] - nxt) / run.state_scale * self.defect_weight
+        return jnp.concatenate([out, jnp.where(jnp.isfinite(d), d, 1e3).reshape(-1)])
+
+    def residuals(self, w, **solve) -> jax.Array:
+        """The flat residual vector: per run the masked, scaled errors of every segment, then
+        its continuity defects (node i+1 against the end of segment i, divided by the state
+        scale, times `defect_weight`). NaN predictions of a failed solve become large
+        residuals, never NaN."""
+        g = w[:self.k + self.n_learn]
         parts = []
-        for e, s in zip(self.experiments, self.scales):
-            err = (predict(self.model, p, e, **solve) - e.y) / jnp.asarray(s, e.y.dtype)
-            err = jnp.where(jnp.isfinite(err), err, 1e3)
-            parts.append(jnp.where(e.mask, err, 0.0).reshape(-1))
+        for run, s, zeta in zip(self.runs, self.scales, self._zetas(w)):
+            sig, y_end = jax.vmap(self._segment(run, solve), in_axes=(None, 0, 0, 0))(
+                g, zeta, jnp.arange(run.n), run.ts)
+            parts.append(self._run_residuals(run, s, sig, y_end, zeta))
         return jnp.concatenate(parts)
 
-    def loss(self, theta, **solve) -> jax.Array:
-        r = self.residuals(theta, **solve)
+    def residuals_and_jacobian(self, w, **solve) -> tuple[jax.Array, jax.Array]:
+        """(residuals, dr/dw) with the Jacobian assembled from each segment's forward-mode
+        Jacobian with respect to (theta, its own node): k + n_y tangents per segment, vmapped
+        over the segments, instead of one tangent per unknown. The learned weights (if any)
+        are held fixed: their columns are left out (J is over theta and the nodes)."""
+        solve = dict(solve, adjoint=dfx.ForwardMode())
+        theta, k = w[:self.k], self.k
+        learned = w[k:k + self.n_learn]
+        res, rows_theta, rows_nodes = [], [], []
+        for run, s, zeta in zip(self.runs, self.scales, self._zetas(w)):
+            f = self._segment(run, solve)
+            jac = jax.jacfwd(
+                lambda th, ze, i, ts: (f(jnp.concatenate([th, learned]), ze, i, ts),) * 2,
+                argnums=(0, 1), has_aux=True)
+            ((Js_th, Js_z), (Je_th, Je_z)), (sig, y_end) = jax.vmap(
+                jac, in_axes=(None, 0, 0, 0))(theta, zeta, jnp.arange(run.n), run.ts)
+            res.append(self._run_residuals(run, s, sig, y_end, zeta))
+            s = jnp.asarray(s, run.y.dtype)
+            clean = lambda a: jnp.where(jnp.isfinite(a), a, 0.0)  # noqa: E731
+            m = run.mask[..., None]
+            rows = [jnp.where(m, clean(Js_th) / s[:, None], 0.0).reshape(-1, k)]
+            if run.n == 1:
+                rows_theta.append(rows[0])
+                rows_nodes.append(jnp.zeros((rows[0].shape[0], 0), w.dtype))
+                continue
+            n, ny, sc = run.n, run.node_init.shape[1], run.state_scale
+            wd = self.defect_weight
+            Jz = jnp.where(m, clean(Js_z) / s[:, None], 0.0)  # (n, L+1, m, n_y)
+            out_nodes = jnp.einsum("iabc,ij->iabjc", Jz, jnp.eye(n, dtype=w.dtype))
+            out_nodes = out_nodes.reshape(-1, n * ny)[:, ny:]
+            rows.append((clean(Je_th[:-1]) / sc[:, None] * wd).reshape(-1, k))
+            own = clean(Je_z[:-1]) / sc[:, None] * wd  # (n-1, n_y, n_y); zeta includes sc
+            dnodes = (jnp.einsum("iab,ij->iajb", own, jnp.eye(n - 1, n, dtype=w.dtype))
+                      - wd * jnp.einsum("ab,ij->iajb", jnp.eye(ny, dtype=w.dtype),
+                                        jnp.eye(n - 1, n, k=1, dtype=w.dtype)))
+            dnodes = dnodes.reshape((n - 1) * ny, n * ny)[:, ny:]
+            rows_theta.append(jnp.concatenate(rows))
+            rows_nodes.append(jnp.concatenate([out_nodes, dnodes]))
+        J = jnp.concatenate([jnp.concatenate(rows_theta),
+                             jax.scipy.linalg.block_diag(*rows_nodes)], axis=1)
+        return jnp.concatenate(res), J
+
+    def row_signals(self) -> np.ndarray:
+        """`(len(residuals),)` for each residual the index of its signal name (in order of
+        first appearance over the runs), -1 for a continuity defect, -2 for a masked
+        sample."""
+        names: list[str] = []
+        parts = []
+        for run in self.runs:
+            ids = []
+            for n in run.exp.measured:
+                if n not in names:
+                    names.append(n)
+                ids.append(names.index(n))
+            ids = np.broadcast_to(np.asarray(ids), run.mask.shape)
+            parts.append(np.where(np.asarray(run.mask), ids, -2).reshape(-1))
+            parts.append(np.full(run.n_nodes, -1))
+        return np.concatenate(parts)
+
+    def loss(self, w, **solve) -> jax.Array:
+        r = self.residuals(w, **solve)
         return 0.5 * jnp.sum(r**2)
 
     @property
     def n_data(self) -> int:
-        return int(sum(np.asarray(e.mask).sum() for e in self.experiments))
+        return int(sum(np.asarray(r.exp.mask).sum() for r in self.runs))
 
 
 def fit_percent(y, yhat, mask) -> np.ndarray:
@@ -220,14 +416,16 @@ class FitResult:
 
     - `names`, `values` `(k,)` (SI), `start` `(k,)`, `params` (the fitted `TruckParams`);
     - `std` `(k,)` standard errors (SI), `covariance` `(k, k)`, `correlation` `(k, k)`, from
-      sigma^2 (J^T J)^-1 with sigma^2 = sum r^2 / (N - k) (r the scaled residuals, J = dr/dp);
+      the Gauss-Newton approximation: the sandwich (J^T J)^-1 J^T S J (J^T J)^-1 of the scaled
+      residuals r, J = dr/dtheta, S their per-signal variances (see `_uncertainty`);
     - `unidentifiable` `(k,)`: a standard error above `rel_std_max` (default 0.5) times the
       start value (relative to the estimate, a parameter the data cannot see can wander far
       and still look precise: trailer pitch inertia on a constant-speed sine steer went to 31x
       its true value with a 31 % "relative" error), or a correlation magnitude above
       `corr_max` (0.99) with another parameter, or J^T J singular in its direction;
-    - `fit` {run: {signal: fit %}}; `loss_history` (per step); `steps`, `seconds`, `method`,
-      `success`.
+    - `fit` {run: {signal: fit %}}, each run simulated from its start whatever the loss;
+      `loss_history` (per step); `steps`, `seconds`, `method`, `success`, `loss`; `model` the
+      fitted model (with the learned residual's fitted weights, when learning).
     """
 
     names: tuple[str, ...]
@@ -244,28 +442,64 @@ class FitResult:
     seconds: float
     method: str
     success: bool
+    loss: str = "output-error"
+    model: TractorSemitrailer | None = None
 
     def mean_and_covariance(self) -> tuple[np.ndarray, np.ndarray]:
         """(mean, covariance) for `distributions.MultivariateNormal(params, names, ...)`."""
         return self.values, self.covariance
 
+    def distribution(self, *, include_unidentifiable: bool = False) -> MultivariateNormal:
+        """The estimate as the ensembles' `MultivariateNormal` N(values, covariance) around
+        the fitted `params`, over the parameters the data identify (the flagged ones stay at
+        their fitted values; `include_unidentifiable=True` keeps them, which fails for one
+        whose variance is infinite or zero)."""
+        keep = [i for i, flag in enumerate(self.unidentifiable)
+                if include_unidentifiable or not flag]
+        names = tuple(self.names[i] for i in keep)
+        if not names:
+            raise ParameterError("FitResult.distribution: every fitted parameter is "
+                                 "unidentifiable: there is no distribution to give")
+        cov = np.asarray(self.covariance)[np.ix_(keep, keep)]
+        if not np.all(np.isfinite(cov)):
+            bad = [names[j] for j in range(len(names)) if not np.all(np.isfinite(cov[j]))]
+            raise ParameterError(f"FitResult.distribution: no finite variance for {bad}")
+        return MultivariateNormal(self.params, names, np.asarray(self.values)[keep], cov)
 
-def _uncertainty(problem: Problem, theta, r, J, rel_std_max, corr_max):
-    """Standard errors, covariance, correlation and flags at `theta` from the residuals `r`
-    and their Jacobian `J` = dr/dtheta. The analysis runs in theta (relative units, so J^T J
-    is well scaled whatever the parameters' units) and is mapped to SI values with
-    d values / d theta."""
+
+def _uncertainty(problem: Problem, w, r, J, rel_std_max, corr_max):
+    """Standard errors, covariance, correlation and flags of the free parameters at `w` from
+    the residuals `r` and their Jacobian `J` = dr/dw.
+
+    The covariance is the Gauss-Newton sandwich (J^T J)^+ J^T S J (J^T J)^+ with S the
+    diagonal of per-signal residual variances (each signal's sum of squared scaled residuals
+    over its samples, times N / (N - n_w) for the unknowns fitted): the signals' noise levels
+    differ relative to their scales, so one common sigma^2 (J^T J)^-1 would misstate them.
+    With shooting nodes the parameters' covariance is their block over all unknowns (the
+    nodes' uncertainty is accounted for, not ignored); the defects carry no noise (S = 0).
+    The analysis runs in theta (relative units, so J^T J is well scaled whatever the
+    parameters' units) and is mapped to SI values with d values / d theta."""
     r, J = np.asarray(r), np.asarray(J)
-    k = J.shape[1]
-    dof = max(problem.n_data - k, 1)
-    sigma2 = float(np.sum(r**2) / dof)
-    w, V = np.linalg.eigh(J.T @ J)
-    singular = w <= max(float(w.max()), 1e-300) * 1e-12
-    inv_w = np.where(singular, 0.0, 1.0 / np.where(singular, 1.0, w))
-    cov_theta = sigma2 * (V * inv_w) @ V.T
+    k, n_w = problem.k, problem.n_unknowns
+    if k == 0:
+        e = np.zeros(0)
+        return e, np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0, bool)
+    rows = problem.row_signals()
+    n_data = problem.n_data
+    inflate = n_data / max(n_data - n_w, 1)
+    var = np.zeros(r.shape[0])
+    for g in np.unique(rows[rows >= 0]):
+        sel = rows == g
+        var[sel] = np.mean(r[sel] ** 2) * inflate
+    w_, V = np.linalg.eigh(J.T @ J)
+    singular = w_ <= max(float(w_.max()), 1e-300) * 1e-12
+    inv_w = np.where(singular, 0.0, 1.0 / np.where(singular, 1.0, w_))
+    bread = (V * inv_w) @ V.T
+    meat = J.T @ (J * var[:, None])
+    cov_theta = (bread @ meat @ bread)[:k, :k]
     # a direction J^T J cannot see makes the parameters it involves unidentifiable
-    blind = np.any(singular[None, :] & (np.abs(V) > 0.1), axis=1)
-    D = np.asarray(problem.transform.dvalues(theta))
+    blind = np.any(singular[None, :] & (np.abs(V[:k]) > 0.1), axis=1)
+    D = np.asarray(problem.transform.dvalues(np.asarray(w)[:k]))
     cov = cov_theta * np.outer(D, D)
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     d = np.where(std > 0, std, 1.0)
@@ -279,9 +513,11 @@ def _uncertainty(problem: Problem, theta, r, J, rel_std_max, corr_max):
 
 
 def _fits(problem: Problem, r) -> dict:
-    """{run: {signal: fit %}} from the scaled residuals `r` (yhat = y + r scale)."""
+    """{run: {signal: fit %}} from the scaled residuals `r` of one-segment runs
+    (yhat = y + r scale)."""
     out, start = {}, 0
-    for e, s in zip(problem.experiments, problem.scales):
+    for run, s in zip(problem.runs, problem.scales):
+        e = run.exp
         n = e.y.size
         err = np.asarray(r[start:start + n]).reshape(e.y.shape) * np.asarray(s)
         start += n
@@ -290,83 +526,202 @@ def _fits(problem: Problem, r) -> dict:
     return out
 
 
+@eqx.filter_jit
+def _state_history(model, params, experiments, solve):
+    """Per run `(T, n_y)` the states and driver states simulated from its start."""
+    out = []
+    for e in experiments:
+        sc = Scenario(name="recording", duration=1.0, speed=e.v0, controller=_driver(e))
+        tr = simulate(model, sc, params, x0=straight_running(params, e.v0), ts=e.t,
+                      validate=False, throw=False, outputs=False, **solve)
+        out.append(jnp.concatenate([tr.x, tr.z], axis=1))
+    return out
+
+
+def _shooting_nodes(model, params, experiments, solve):
+    """Start values of the shooting nodes (the start parameters' simulation of each run, with
+    the measured samples of measured states put in) and the state scales (each state's
+    standard deviation over every run's simulation)."""
+    hist = [np.array(h) for h in _state_history(model, params, tuple(experiments), solve)]
+    names = model.state_names(params)
+    for h, e in zip(hist, experiments):
+        y, m = np.asarray(e.y), np.asarray(e.mask)
+        for j, name in enumerate(e.measured):
+            if name in names:
+                c = names.index(name)
+                h[m[:, j], c] = y[m[:, j], j]
+    ny = min(h.shape[1] for h in hist)  # speed-controlled runs also carry the PI integral
+    allv = np.concatenate([h[:, :ny] for h in hist])
+    scale = np.std(allv, axis=0)
+    floor = 1e-3 * np.max(np.abs(allv), axis=0)
+    scale = np.where(scale > floor, scale, np.where(floor > 0, floor, 1.0))
+    scales = []
+    for h in hist:
+        extra = h[:, ny:]
+        es = np.std(extra, axis=0) if extra.size else np.zeros(0)
+        es = np.where(es > 0, es, np.maximum(np.max(np.abs(extra), axis=0), 1.0)
+                      if extra.size else es)
+        scales.append(np.concatenate([scale, es]))
+    if np.any(~np.isfinite(np.concatenate([h.ravel() for h in hist]))):
+        raise ValueError("fit: the start parameters' simulation of a run failed (non-finite "
+                         "states); the shooting nodes cannot be started from it")
+    return hist, scales
+
+
+# Compiled once per problem structure (shapes, names, solver settings): a second fit to data
+# of the same layout (another noise seed, other start values) reuses them.
+@eqx.filter_jit
+def _residuals(problem: Problem, w, solve):
+    return problem.residuals(w, **solve)
+
+
+@eqx.filter_jit
+def _residuals_and_jacobian(problem: Problem, w, solve):
+    return problem.residuals_and_jacobian(w, **solve)
+
+
+@eqx.filter_jit
+def _least_squares(problem: Problem, w0, solve, rtol, atol, steps):
+    # the residuals with their block Jacobian as the JVP rule: Optimistix materialises the
+    # Jacobian through it (one assembly per linearisation, however many unknowns)
+    @jax.custom_jvp
+    def residuals(w):
+        return problem.residuals(w, **solve)
+
+    @residuals.defjvp
+    def _(primals, tangents):
+        r, J = problem.residuals_and_jacobian(primals[0], **solve)
+        return r, J @ tangents[0]
+
+    sol = optx.least_squares(lambda w, _: residuals(w),
+                             optx.LevenbergMarquardt(rtol=rtol, atol=atol), w0,
+                             options={"jac": "fwd"}, max_steps=steps, throw=False)
+    return sol.value, sol.stats["num_steps"], sol.result
+
+
+@functools.lru_cache(maxsize=None)
+def _optimiser(method: str, learning_rate: float) -> optax.GradientTransformation:
+    """One object per setting, so that the jitted step is reused across fits."""
+    return optax.lbfgs() if method == "lbfgs" else optax.adam(learning_rate)
+
+
+@eqx.filter_jit
+def _optax_step(problem: Problem, opt, lbfgs: bool, w, state, solve):
+    loss_fn = lambda w: problem.loss(w, **solve)  # noqa: E731
+    if lbfgs:
+        value, grad = optax.value_and_grad_from_state(loss_fn)(w, state=state)
+        updates, state = opt.update(grad, state, w, value=value, grad=grad, value_fn=loss_fn)
+    else:
+        value, grad = jax.value_and_grad(loss_fn)(w)
+        updates, state = opt.update(grad, state, w)
+    return optax.apply_updates(w, updates), state, value
+
+
 def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Experiment],
-        free: Sequence[str], *, method: str = "lm", steps: int = 100, learning_rate=0.05,
-        rtol: float = 1e-8, atol: float = 1e-10, rel_std_max: float = 0.5,
-        corr_max: float = 0.99, progress: Callable[[int, float], None] | None = None,
+        free: Sequence[str], *, method: str = "lm", loss: str = "output-error",
+        learn: bool = False, segment: float = 5.0, defect_weight: float = 100.0,
+        steps: int = 100,
+        learning_rate=0.05, rtol: float = 1e-8, atol: float = 1e-10,
+        rel_std_max: float = 0.5, corr_max: float = 0.99,
+        progress: Callable[[int, float], None] | None = None,
         solve: dict | None = None) -> FitResult:
     """Fit the parameters `free` (dotted names) of `params` (start values; the others frozen)
-    to `experiments` by the prediction-error method (output error).
+    to `experiments` by the prediction-error method.
 
-    **Arguments:** `method` `"lm"` (Optimistix Levenberg-Marquardt, tolerances `rtol`, `atol`
-    on the step), `"lbfgs"` or `"adam"` (Optax, `steps` iterations, Adam at `learning_rate` in
-    theta); `progress(step, loss)` is called after each step (LM: once, at the end); `solve`:
-    `simulate` keywords for the predictions.
+    **Arguments:**
+    - `method`: `"lm"` (Optimistix Levenberg-Marquardt, tolerances `rtol`, `atol` on the
+      step, at most `steps` steps), `"lbfgs"` or `"adam"` (Optax, `steps` iterations, Adam at
+      `learning_rate` in theta).
+    - `loss`: `"output-error"` (each run simulated from its start) or `"multiple-shooting"`
+      (each run cut into segments of about `segment` seconds, each simulated from its own
+      node; the nodes, the full state at each segment's start, are estimated jointly with the
+      parameters, started from the start parameters' simulation with measured states put in,
+      and tied to the previous segment's end by defects weighted `defect_weight`).
+    - `learn`: also fit the weights of the model's learned residual (`model.learned`, e.g.
+      `residual.ResidualForces`; a hybrid model), jointly with `free` (which may then be
+      empty; to fit it after the physics, fit the physics first and pass its `params`).
+      Gradient methods only (`lbfgs`, `adam`): LM would need one forward tangent per weight.
+      The standard errors of `free` are then conditional on the fitted weights.
+    - `progress(step, loss)` is called after each step (LM: once, at the end); `solve`:
+      `simulate` keywords for the predictions.
     """
     if method not in ("lm", "lbfgs", "adam"):
         raise ValueError(f"fit: method must be 'lm', 'lbfgs' or 'adam', got {method!r}")
+    if loss not in ("output-error", "multiple-shooting"):
+        raise ValueError(f"fit: loss must be 'output-error' or 'multiple-shooting', got "
+                         f"{loss!r}")
+    if loss == "multiple-shooting" and not segment > 0:
+        raise ValueError(f"fit: segment must be > 0 s, got {segment!r}")
     experiments = tuple(experiments)
     if not experiments:
         raise ValueError("fit: no experiments")
+    n_learn = 0
+    if learn:
+        if model.learned is None:
+            raise ValueError("fit: learn=True but the model has no learned residual "
+                             "(TractorSemitrailer(learned=ResidualForces.mlp(key)))")
+        if method == "lm":
+            raise ValueError("fit: learn=True needs method 'lbfgs' or 'adam' (LM would need "
+                             "one forward tangent per network weight)")
+        n_learn = int(jax.flatten_util.ravel_pytree(
+            eqx.filter(model.learned, eqx.is_inexact_array))[0].shape[0])
     solve = {} if solve is None else dict(solve)
-    transform = Transform.around(params, free)
+    transform = (Transform.around(params, free) if free or not learn else
+                 Transform((), jnp.zeros(0, jnp.result_type(float)), ()))
     scales = signal_scales(experiments)
-    problem = Problem(model, params, transform, experiments,
-                      tuple(tuple(scales[n] for n in e.measured) for e in experiments))
-    theta0 = jnp.zeros(len(transform.names), transform.start.dtype)
-    # compiled once each: the residuals (reverse-mode ready) and their forward-mode Jacobian
-    fwd = lambda th: problem.residuals(th, adjoint=dfx.ForwardMode(), **solve)  # noqa: E731
-    residuals = eqx.filter_jit(lambda th: problem.residuals(th, **solve))
-    jacobian = eqx.filter_jit(jax.jacfwd(fwd))
-    t0 = time.perf_counter()
-    history = [0.5 * float(jnp.sum(residuals(theta0) ** 2))]
-    if method == "lm":
-        sol = optx.least_squares(lambda th, _: fwd(th),
-                                 optx.LevenbergMarquardt(rtol=rtol, atol=atol), theta0,
-                                 options={"jac": "fwd"}, max_steps=steps, throw=False)
-        theta = sol.value
-        n_steps = int(sol.stats["num_steps"])
-        success = bool(sol.result == optx.RESULTS.successful)
+    if loss == "output-error":
+        runs = tuple(Segments.cut(e, None) for e in experiments)
     else:
-        opt = optax.lbfgs() if method == "lbfgs" else optax.adam(learning_rate)
-        loss = lambda th: problem.loss(th, **solve)  # noqa: E731
-        value_and_grad = (optax.value_and_grad_from_state(loss) if method == "lbfgs"
-                          else lambda th, state: jax.value_and_grad(loss)(th))
-
-        @eqx.filter_jit
-        def step(theta, state):
-            value, grad = value_and_grad(theta, state=state)
-            if method == "lbfgs":
-                updates, state = opt.update(grad, state, theta, value=value, grad=grad,
-                                            value_fn=loss)
-            else:
-                updates, state = opt.update(grad, state, theta)
-            return optax.apply_updates(theta, updates), state, value
-
-        theta, state = theta0, opt.init(theta0)
+        hist, state_scales = _shooting_nodes(model, params, experiments, solve)
+        runs = tuple(Segments.cut(e, segment, h, s)
+                     for e, h, s in zip(experiments, hist, state_scales))
+    dtype = transform.start.dtype
+    problem = Problem(model, params, transform, runs,
+                      tuple(jnp.asarray([scales[n] for n in e.measured], dtype)
+                            for e in experiments), float(defect_weight), n_learn)
+    w0 = jnp.zeros(problem.n_unknowns, transform.start.dtype)
+    if n_learn:
+        w0 = w0.at[problem.k:problem.k + n_learn].set(jax.flatten_util.ravel_pytree(
+            eqx.filter(model.learned, eqx.is_inexact_array))[0].astype(w0.dtype))
+    t0 = time.perf_counter()
+    history = [0.5 * float(jnp.sum(_residuals(problem, w0, solve) ** 2))]
+    if method == "lm":
+        w, n_steps, result = _least_squares(problem, w0, solve, float(rtol), float(atol),
+                                            int(steps))
+        n_steps = int(n_steps)
+        success = bool(result == optx.RESULTS.successful)
+    else:
+        opt = _optimiser(method, float(learning_rate))
+        w, state = w0, opt.init(w0)
         n_steps = 0
         for n_steps in range(1, steps + 1):
-            theta, state, value = step(theta, state)
+            w, state, value = _optax_step(problem, opt, method == "lbfgs", w, state,
+                                           solve)
             history.append(float(value))
             if progress is not None:
                 progress(n_steps, history[-1])
             if len(history) > 2 and abs(history[-2] - history[-1]) <= 1e-14 * history[0]:
                 break
         success = True
-    r = residuals(theta)
+    r, J = _residuals_and_jacobian(problem, w, solve)
     history.append(0.5 * float(jnp.sum(r**2)))
     if method == "lm" and progress is not None:
         progress(n_steps, history[-1])
     success = success and bool(np.isfinite(history[-1]))
     seconds = time.perf_counter() - t0
-    std, cov, corr, flag = _uncertainty(problem, theta, r, jacobian(theta), rel_std_max,
-                                        corr_max)
-    fitted = problem.params(theta)
-    fits = _fits(problem, r)
-    return FitResult(names=transform.names, values=np.asarray(transform.to_values(theta)),
+    std, cov, corr, flag = _uncertainty(problem, w, r, J, rel_std_max, corr_max)
+    fitted = problem.params(w)
+    fitted_model = problem.model_at(w)
+    if loss == "output-error":
+        run_fits = _fits(problem, r)
+    else:
+        run_fits = fits(fitted_model, fitted, experiments, **solve)
+    values = np.asarray(transform.to_values(w[:problem.k]))
+    return FitResult(names=transform.names, values=values,
                      start=np.asarray(transform.start), params=fitted, std=std, covariance=cov,
-                     correlation=corr, unidentifiable=flag, fit=fits, loss_history=history,
-                     steps=n_steps, seconds=seconds, method=method, success=success)
+                     correlation=corr, unidentifiable=flag, fit=run_fits, loss_history=history,
+                     steps=n_steps, seconds=seconds, method=method, success=success,
+                     loss=loss, model=fitted_model)
 
 
 # ------------------------------------------------------------------ synthetic recordings
@@ -380,7 +735,15 @@ NOISE = {"vx": 0.01, "vy": 0.01, "yaw_rate_t": 0.002, "yaw_rate_s": 0.002,
 
 RECORDED = ("vx", "yaw_rate_t", "yaw_rate_s", "roll_t", "roll_s", "ay_t", "ay_s",
             "articulation")
-"""The signals a synthetic recording measures by default."""
+"""Every signal a synthetic recording can measure by default."""
+
+_LATERAL = RECORDED[1:]
+MEASURED = {"ramp-steer": _LATERAL, "sine-steer": _LATERAL, "lane-change": _LATERAL,
+            "slalom": _LATERAL, "acceleration": ("vx",), "increasing-curve": _LATERAL,
+            "overtake": RECORDED}
+"""The signals each manoeuvre records by default: those it excites. A signal that stays at
+its initial value (the speed of a constant-speed run, the yaw rate of a straight one) is
+noise only: its fit % is about 0 whatever the model, and it carries no information."""
 
 
 def _window_sine(amplitude, frequency, t_start, periods, t):
@@ -392,7 +755,8 @@ def _window_sine(amplitude, frequency, t_start, periods, t):
 def manoeuvre(name: str, *, speed_kmh: float = 60.0) -> Scenario:
     """A named identification manoeuvre: `ramp-steer` (delta_f 0 to 4 deg over 5 s),
     `sine-steer` (1.7 deg at 0.5 Hz for 6 s), `lane-change` (one 0.4 Hz period of 2.3 deg,
-    8 s), `acceleration` (straight, target speed up 20 km/h over 6 s, 8 s), each at
+    8 s), `slalom` (4 deg at 0.3 Hz for 10 s: lateral acceleration up to about 2.9 m/s^2, the
+    trailer rolling 2.9 deg, well below rollover), `acceleration` (straight, target speed up 20 km/h over 6 s, 8 s), each at
     `speed_kmh` with the PI slip controller; `increasing-curve` and `overtake` (the closed-loop
     scenarios at their own speeds)."""
     from .controllers import Constant, Ramp, Sine
@@ -402,6 +766,7 @@ def manoeuvre(name: str, *, speed_kmh: float = 60.0) -> Scenario:
     drivers = {
         "ramp-steer": (5.0, SteerWithSpeedControl(Ramp(np.radians(4.0), 5.0), Constant(v))),
         "sine-steer": (6.0, SteerWithSpeedControl(Sine(0.03, 0.5, 0.5), Constant(v))),
+        "slalom": (10.0, SteerWithSpeedControl(Sine(0.07, 0.3, 0.5), Constant(v))),
         "lane-change": (8.0, SteerWithSpeedControl(
             Sampled(t, _window_sine(0.04, 0.4, 1.0, 1.0, t)), Constant(v))),
         "acceleration": (8.0, SteerWithSpeedControl(Constant(0.0), Sampled(
@@ -414,25 +779,25 @@ def manoeuvre(name: str, *, speed_kmh: float = 60.0) -> Scenario:
         from .scenarios import get_scenario
 
         return get_scenario(name)
-    raise ValueError(f"unknown manoeuvre {name!r}; known: ramp-steer, sine-steer, lane-change, "
-                     f"acceleration, increasing-curve, overtake")
+    raise ValueError(f"unknown manoeuvre {name!r}; known: {', '.join(MANOEUVRES)}")
 
 
-MANOEUVRES = ("ramp-steer", "sine-steer", "lane-change", "acceleration", "increasing-curve",
-              "overtake")
+MANOEUVRES = ("ramp-steer", "sine-steer", "lane-change", "slalom", "acceleration",
+              "increasing-curve", "overtake")
 
 
 def synthetic_recording(model: TractorSemitrailer, params: TruckParams, name: str, *,
-                        key, dt: float = 0.02, measured: Sequence[str] = RECORDED,
+                        key, dt: float = 0.02, measured: Sequence[str] | None = None,
                         noise: dict | None = None, speed_kmh: float = 60.0):
     """Simulate the manoeuvre `name` with the "true" `params` and record it: the applied
-    inputs (delta_f, drive slips) sampled every `dt` [s], and the `measured` signals with white
-    noise of `noise` (default `NOISE`; `{}` for none), drawn with `key`. Returns an
+    inputs (delta_f, drive slips) sampled every `dt` [s], and the `measured` signals (default
+    `MEASURED[name]`) with white noise of `noise` (default `NOISE`; `{}` for none), drawn with `key`. Returns an
     `io.Recording` whose `meta` names the manoeuvre, noise levels and key."""
     from .io import Recording
     from .simulate import trajectory_columns
 
     noise = NOISE if noise is None else noise
+    measured = MEASURED.get(name, RECORDED) if measured is None else tuple(measured)
     sc = manoeuvre(name, speed_kmh=speed_kmh)
     ts = np.arange(0.0, sc.duration + 1e-9, dt)
     tr = simulate(model, sc, params, ts=ts)

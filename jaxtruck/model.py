@@ -140,6 +140,9 @@ class TractorSemitrailer(eqx.Module):
     - `tyre`: the tyre model (default the paper's `LinearTyre`).
     - `v_min`: the slip-relaxation speed floor [m/s] (low-speed regularisation, see `LinearTyre`).
     - `v_sign`: the speed scale [m/s] of the smooth sign in the rolling resistance.
+    - `learned`: optional learned generalised forces `(x, u) -> (8,)` [N, N, N m x 6] on the
+      speeds (v_x, v_y, tractor roll, pitch, yaw, trailer roll, pitch, yaw), added to the
+      forcing f_u (e.g. `residual.ResidualForces`; a hybrid model). `None`: physics only.
 
     The state is the flat vector of `jaxtruck.state` (`state_names(params.axles)`), the input the
     vector `(delta_f [rad], kappa_left [-], kappa_right [-])`.
@@ -148,6 +151,7 @@ class TractorSemitrailer(eqx.Module):
     tyre: AbstractTyreModel = LinearTyre()
     v_min: float = eqx.field(static=True, default=1.0)
     v_sign: float = eqx.field(static=True, default=0.1)
+    learned: eqx.Module | None = None
 
     def state_names(self, params: TruckParams) -> tuple[str, ...]:
         return state_names(params.axles)
@@ -248,6 +252,13 @@ class TractorSemitrailer(eqx.Module):
         f = [kin.dot(cols[k], F_lin) - kin.mul(m, kin.dot(cols[k], a0)) for k in (0, 1)]
         f += [kin.dot(e, M_a) + q - kin.dot(e, tau0) - kin.mul(m, kin.dot(c, a0))
               for e, q, c in zip(fr.axes, q_direct, cols[2:])]
+        if self.learned is not None:
+            # learned generalised forces: v_x, v_y (their equations sum both bodies' rows:
+            # added to the tractor's), then each body's roll, pitch, yaw
+            q = self.learned(x, u)
+            zero = jnp.zeros((), q.dtype)
+            f = [f[0] + jnp.stack([q[0], zero]), f[1] + jnp.stack([q[1], zero])] + [
+                f[2 + i] + jnp.stack([q[2 + i], q[5 + i]]) for i in range(3)]
 
         pos_dot = kin.cog_ground_velocity(vx, vy, cy, sy, dyaw, x_G)
         return _Eval(M=M, f=f, cols=cols, a0=a0, pos_dot=pos_dot, alpha_dot=alpha_dot,

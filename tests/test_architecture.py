@@ -29,7 +29,11 @@ ALLOWED = {
                    "simulate", "warning"},
     "io": {"params", "model", "state"},
     # estimation makes recordings (io's data format) of synthetic runs
-    "estimation": {"controllers", "io", "model", "params", "scenarios", "simulate", "state"},
+    # and hands its estimate to the ensembles as a distribution
+    "estimation": {"controllers", "distributions", "io", "model", "params", "scenarios",
+                   "simulate", "state"},
+    # a learned residual of the hybrid model: features of the state
+    "residual": {"state"},
     "plotting": set(),
 }
 

@@ -1,6 +1,6 @@
-"""The prediction-error method: transforms, fit %, and recovery of parameters from synthetic
-recordings (work in progress of issue 7: the fits are slow-marked until their compile time is
-cut)."""
+"""The prediction-error method: transforms, fit %, the multiple-shooting layout and its block
+Jacobian, and (slow-marked: each fit compiles for 1-2 minutes) recovery of parameters from
+synthetic recordings, the standard errors against 20 noise seeds, held-out fit %."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -80,13 +80,15 @@ FREE = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha", "
 
 
 @pytest.mark.slow
-def test_noise_free_recovery_of_nine_parameters_started_30_percent_off():
+@pytest.mark.parametrize("loss", ["output-error", "multiple-shooting"])
+def test_noise_free_recovery_of_nine_parameters_started_30_percent_off(loss):
     """The issue's check: 8 or more free parameters started 30 % off, recovered to 0.5 %
-    (Levenberg-Marquardt, output error, two runs; about 2 minutes)."""
+    (Levenberg-Marquardt, two runs; multiple shooting in 2 s segments, its 96 node values
+    estimated with them; about 2-4 minutes each)."""
     exps = [Experiment.from_recording(_recording(sc, sc.name)) for sc in (SINE, RAMP)]
     factors = jnp.array([1.3, 0.7, 1.3, 0.7, 1.3, 0.7, 1.3, 0.7, 1.3])
     start = P.with_values(FREE, P.values(FREE) * factors)
-    r = fit(MODEL, start, exps, FREE, method="lm", steps=80)
+    r = fit(MODEL, start, exps, FREE, method="lm", steps=80, loss=loss, segment=2.0)
     assert r.success
     err = r.values / np.asarray(P.values(FREE)) - 1
     assert np.abs(err).max() < 0.005, dict(zip(FREE, err))
@@ -130,7 +132,7 @@ def test_synthetic_recording_has_the_documented_noise():
 
 
 def test_the_shipped_data_set():
-    """data/synthetic: the six manoeuvres of data/make_synthetic.sh, under 1 MB, with the
+    """data/synthetic: the seven manoeuvres of data/make_synthetic.sh, under 1 MB, with the
     truth beside it."""
     from pathlib import Path
 
@@ -176,7 +178,8 @@ def test_fit_cli_rejects_bad_input_and_writes_nothing(tmp_path, capsys):
     assert "trailer.mass" in capsys.readouterr().err
     assert main([*args, "--free", "tyres", "--holdout", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
-    assert main([*args, "--free", "tyres", "--loss", "multiple-shooting"]) == 2
+    assert main([*args, "--free", "tyres", "--loss", "multiple-shooting", "--segment", "0"]) == 2
+    assert "--segment" in capsys.readouterr().err
     assert main(["fit", "--data", str(tmp_path / "missing"), "--free", "tyres"]) == 2
     assert "no such file" in capsys.readouterr().err
     assert not out.exists()
@@ -205,3 +208,161 @@ def test_optax_optimisers_recover_three_parameters(method, steps):
     assert r.success and np.abs(err).max() < 5e-4, err
     assert r.loss_history[-1] < 1e-5 * r.loss_history[0]
     assert len(r.loss_history) == r.steps + 2  # start, every step, end
+
+
+# ------------------------------------------------------------------ multiple shooting
+def _short_run():
+    sc = jt.Scenario(name="short", duration=2.0, speed=V,
+                     controller=jt.SteerWithSpeedControl(jt.Sine(0.03, 0.5, 0.2), jt.Constant(V)))
+    return Experiment.from_recording(_recording(sc, "short", dt=0.05))
+
+
+def test_multiple_shooting_layout_and_block_jacobian():
+    """Cut in two 1 s segments with nodes on the start parameters' own simulation, the segments'
+    output residuals are the output-error residuals sample for sample and the defects vanish;
+    the block Jacobian (k + n_y tangents per segment) equals forward mode over every unknown
+    (a second method)."""
+    import diffrax as dfx
+    import equinox as eqx
+
+    from jaxtruck.estimation import Problem, Segments, _state_history
+
+    e = _short_run()
+    free = ("axles.front.C_alpha",)
+    start = P.with_values(free, P.values(free) * 1.2)
+    solve = dict(rtol=1e-10, atol=1e-12)
+    hist = np.asarray(_state_history(MODEL, start, (e,), solve)[0])
+    scale = np.maximum(hist.std(axis=0), 1e-3)
+    ms = Segments.cut(e, 1.0, hist, scale)
+    oe = Segments.cut(e, None)
+    assert ms.n == 2 and oe.n == 1 and ms.ts.shape == (2, 21)
+    assert int(np.asarray(ms.mask).sum()) == int(np.asarray(e.mask).sum())  # each sample once
+    s = jnp.asarray([signal_scales([e])[n] for n in e.measured])
+    tf = Transform.around(start, free)
+    pb_ms = Problem(MODEL, start, tf, (ms,), (s,))
+    pb_oe = Problem(MODEL, start, tf, (oe,), (s,))
+    w = jnp.zeros(pb_ms.n_unknowns)
+    r_ms = np.asarray(eqx.filter_jit(lambda w: pb_ms.residuals(w, **solve))(w))
+    r_oe = np.asarray(eqx.filter_jit(lambda w: pb_oe.residuals(w[:1], **solve))(w))
+    n_out = ms.mask.size
+    idx = np.minimum(np.arange(2)[:, None] * 20 + np.arange(21), 40)
+    laid = r_oe.reshape(e.y.shape)[idx] * np.asarray(ms.mask)
+    np.testing.assert_allclose(r_ms[:n_out].reshape(laid.shape), laid, atol=1e-6)
+    assert np.abs(r_ms[n_out:]).max() < 1e-5  # defects: solver tolerance times the weight
+    # the block Jacobian against plain forward mode over all 1 + 24 unknowns
+    w = 0.01 * jnp.arange(pb_ms.n_unknowns) / pb_ms.n_unknowns
+    r, J = eqx.filter_jit(lambda w: pb_ms.residuals_and_jacobian(w))(w)
+    J2 = eqx.filter_jit(jax_jacfwd(lambda w: pb_ms.residuals(w, adjoint=dfx.ForwardMode())))(w)
+    assert J.shape == (n_out + 24, 1 + 24)
+    np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
+
+
+def jax_jacfwd(f):
+    import jax
+
+    return jax.jacfwd(f)
+
+
+def test_fit_rejects_bad_settings():
+    e = _short_run()
+    with pytest.raises(ValueError, match="loss"):
+        fit(MODEL, P, [e], ("trailer.Izz",), loss="k-step")
+    with pytest.raises(ValueError, match="method"):
+        fit(MODEL, P, [e], ("trailer.Izz",), method="newton")
+    with pytest.raises(ValueError, match="learned residual"):
+        fit(MODEL, P, [e], (), method="adam", learn=True)
+    hybrid = jt.TractorSemitrailer(learned=__import__("jaxtruck.residual", fromlist=["x"])
+                                   .ResidualForces.mlp(__import__("jax").random.key(0)))
+    with pytest.raises(ValueError, match="lbfgs"):
+        fit(hybrid, P, [e], (), method="lm", learn=True)
+    with pytest.raises(ValueError, match="segment"):
+        fit(MODEL, P, [e], ("trailer.Izz",), loss="multiple-shooting", segment=0.0)
+    with pytest.raises(ValueError, match="experiments"):
+        fit(MODEL, P, [], ("trailer.Izz",))
+
+
+def test_fit_result_feeds_the_ensembles_multivariate_normal():
+    """`FitResult.distribution()`: N(estimate, covariance) over the identifiable parameters,
+    whose samples have that mean and covariance."""
+    import jax
+
+    from jaxtruck.estimation import FitResult
+
+    names = ("axles.front.C_alpha", "trailer.Izz", "trailer.Iyy")
+    vals = np.asarray(P.values(names)) * np.array([1.01, 0.99, 3.0])
+    cov = np.diag([2e3, 1e3, 0.0]) ** 2
+    cov[0, 1] = cov[1, 0] = 0.5 * 2e3 * 1e3
+    std = np.sqrt(np.diag(cov))
+    res = FitResult(names=names, values=vals, start=np.asarray(P.values(names)),
+                    params=P.with_values(names, vals), std=np.where(std > 0, std, np.inf),
+                    covariance=cov, correlation=np.eye(3), unidentifiable=np.array([0, 0, 1], bool),
+                    fit={}, loss_history=[], steps=0, seconds=0.0, method="lm", success=True)
+    d = res.distribution()
+    assert d.names == names[:2]
+    x = np.asarray(d.sample_values(jax.random.key(0), 20000))
+    np.testing.assert_allclose(x.mean(axis=0), vals[:2], rtol=2e-4)
+    np.testing.assert_allclose(np.cov(x.T), cov[:2, :2], rtol=0.05)
+    with pytest.raises(jt.ParameterError, match="trailer.Iyy"):
+        res.distribution(include_unidentifiable=True)
+
+
+# ------------------------------------------------------------------ the issue's studies (slow)
+HELD_OUT = ("slalom", "acceleration")
+TRUE_FREE = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha", "trailer.h",
+             "trailer.Ixx", "trailer.Izz", "tractor.Izz", "axles.trailer.k_arb")
+
+
+@pytest.mark.slow
+def test_shipped_data_estimates_within_three_standard_errors_and_held_out_fit():
+    """The shipped data set (noise at the documented levels): the eight parameters its truth
+    changes, fitted from the nominal values on five runs, each within 3 standard errors of
+    the truth; the held-out slalom and acceleration runs fit >= 95 % on every measured output
+    (measured: 96.1-99.5 %; about 5 minutes)."""
+    from pathlib import Path
+
+    from jaxtruck.estimation import fits
+    from jaxtruck.io import load_dataset, load_params
+
+    root = Path(__file__).parent.parent / "data" / "synthetic"
+    runs = load_dataset(root)
+    truth = np.asarray(load_params(root / "true_params.toml").values(TRUE_FREE))
+    train = [Experiment.from_recording(r) for r in runs if r.name not in HELD_OUT]
+    test = [Experiment.from_recording(r) for r in runs if r.name in HELD_OUT]
+    r = fit(MODEL, P, train, TRUE_FREE)
+    assert r.success
+    z = (r.values - truth) / r.std
+    assert np.all(np.abs(z) < 3), dict(zip(TRUE_FREE, z))
+    held = fits(MODEL, r.params, test)
+    assert sorted(held) == sorted(HELD_OUT)
+    assert all(f >= 95.0 for run in held.values() for f in run.values()), held
+
+
+@pytest.mark.slow
+def test_standard_errors_agree_with_the_spread_over_20_noise_seeds():
+    """Twenty noise seeds of the same three runs (20 Hz, the documented noise levels), five
+    parameters fitted each time from 10 % off: the mean standard error of each parameter
+    within a factor 2 of the standard deviation of its 20 estimates, and the estimates
+    within 3 standard errors of the truth (all but at most 2 of the 100; about 8 minutes,
+    one compilation for all)."""
+    import jax
+
+    from jaxtruck.estimation import synthetic_recording
+
+    free = TRUE_FREE[:3] + ("trailer.Izz", "tractor.Izz")
+    truth = np.asarray(P.values(free))
+    start = P.with_values(free, P.values(free) * jnp.array([1.1, 0.9, 1.1, 0.9, 1.1]))
+    est, se = [], []
+    for seed in range(20):
+        key = jax.random.key(1000 + seed)
+        exps = [Experiment.from_recording(synthetic_recording(MODEL, P, name, key=k, dt=0.05))
+                for name, k in zip(("ramp-steer", "sine-steer", "lane-change"),
+                                   jax.random.split(key, 3))]
+        r = fit(MODEL, start, exps, free)
+        assert r.success
+        est.append(r.values)
+        se.append(r.std)
+    est, se = np.array(est), np.array(se)
+    ratio = se.mean(axis=0) / est.std(axis=0, ddof=1)
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), dict(zip(free, ratio))
+    z = (est - truth) / se
+    assert np.count_nonzero(np.abs(z) >= 3) <= 2, z

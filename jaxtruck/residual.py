@@ -1,0 +1,66 @@
+"""A learned residual beside the physics: generalised forces added to the 8 equations of
+motion of `model.TractorSemitrailer` (the hybrid model of issue 7).
+
+`ResidualForces` maps the state and input to 8 generalised forces on the generalised speeds
+(v_x, v_y [N]; roll, pitch, yaw of the tractor, then of the trailer [N m]) that
+`TractorSemitrailer(learned=...)` adds to the forcing f_u of M_u u' = f_u (`model.md` 2.5),
+so the residual acts through the same mass matrix as every physical force. Any Equinox module
+with the call signature `(x, u) -> (8,)` works; this one is a small `eqx.nn.MLP` on a
+physically chosen, scaled feature vector:
+
+- features: lateral speed, the four roll and yaw rates, both roll angles, the articulation
+  angle, every tyre station's slip angle and the steering angle, each divided by a typical
+  magnitude (`FEATURE_SCALE`) so that the network sees numbers of order one; absolute
+  position and heading are left out (the physics does not depend on them, and a residual that
+  did would not generalise to another road);
+- output: the network's 8 values times `force_scale` (default 1e4 N and 1e4 N m);
+- the last layer starts at zero, so an untrained hybrid is the physics exactly.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .state import I_VY, SL_ALPHA, SL_ANGLES, SL_RATES
+
+FEATURE_SCALE = {"vy": 1.0, "rate": 0.3, "roll": 0.05, "articulation": 0.2, "alpha": 0.05,
+                 "delta_f": 0.05}
+"""Typical magnitudes [m/s, rad/s, rad, rad, rad, rad] the features are divided by."""
+
+
+def features(x: jax.Array, u: jax.Array) -> jax.Array:
+    """The residual's scaled inputs (see the module docstring) of one state `x` and input `u`:
+    `(9 + n_stations,)`."""
+    rates, angles = x[SL_RATES], x[SL_ANGLES]
+    s = FEATURE_SCALE
+    return jnp.concatenate([
+        x[I_VY][None] / s["vy"],
+        jnp.stack([rates[0], rates[2], rates[3], rates[5]]) / s["rate"],
+        jnp.stack([angles[0], angles[3]]) / s["roll"],
+        (angles[2] - angles[5])[None] / s["articulation"],
+        x[SL_ALPHA] / s["alpha"],
+        u[:1] / s["delta_f"],
+    ])
+
+
+class ResidualForces(eqx.Module):
+    """Generalised forces `(8,)` = `force_scale * net(features(x, u))`."""
+
+    net: eqx.Module
+    force_scale: jax.Array = eqx.field(converter=jnp.asarray)  # (8,) [N, N, N m x 6]
+
+    @classmethod
+    def mlp(cls, key, *, n_stations: int = 6, width: int = 16, depth: int = 2,
+            force_scale=(1e4,) * 8) -> "ResidualForces":
+        """An MLP residual (tanh, `depth` hidden layers of `width`) for a truck with
+        `n_stations` tyre stations (6 for the three-group nominal truck), last layer zero."""
+        net = eqx.nn.MLP(9 + n_stations, 8, width, depth, activation=jax.nn.tanh, key=key)
+        last = net.layers[-1]
+        net = eqx.tree_at(lambda n: (n.layers[-1].weight, n.layers[-1].bias), net,
+                          (jnp.zeros_like(last.weight), jnp.zeros_like(last.bias)))
+        return cls(net, np.asarray(force_scale, float))
+
+    def __call__(self, x: jax.Array, u: jax.Array) -> jax.Array:
+        f = features(x, u)
+        return (self.force_scale * self.net(f.astype(self.force_scale.dtype))).astype(x.dtype)
