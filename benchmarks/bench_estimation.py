@@ -45,6 +45,7 @@ import jaxtruck as jt
 from jaxtruck import estimation as est
 from jaxtruck.io import load_dataset, load_params
 
+
 STEPS = {"lm": 100, "lbfgs": 100, "adam": 300}
 
 

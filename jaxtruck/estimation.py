@@ -599,7 +599,7 @@ def _least_squares(problem: Problem, w0, solve, rtol, atol, steps):
     return sol.value, sol.stats["num_steps"], sol.result
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _optimiser(method: str, learning_rate: float) -> optax.GradientTransformation:
     """One object per setting, so that the jitted step is reused across fits."""
     return optax.lbfgs() if method == "lbfgs" else optax.adam(learning_rate)
@@ -756,9 +756,9 @@ def manoeuvre(name: str, *, speed_kmh: float = 60.0) -> Scenario:
     """A named identification manoeuvre: `ramp-steer` (delta_f 0 to 4 deg over 5 s),
     `sine-steer` (1.7 deg at 0.5 Hz for 6 s), `lane-change` (one 0.4 Hz period of 2.3 deg,
     8 s), `slalom` (4 deg at 0.3 Hz for 10 s: lateral acceleration up to about 2.9 m/s^2, the
-    trailer rolling 2.9 deg, well below rollover), `acceleration` (straight, target speed up 20 km/h over 6 s, 8 s), each at
-    `speed_kmh` with the PI slip controller; `increasing-curve` and `overtake` (the closed-loop
-    scenarios at their own speeds)."""
+    trailer rolling 2.9 deg, well below rollover), `acceleration` (straight, target speed up
+    20 km/h over 6 s, 8 s), each at `speed_kmh` with the PI slip controller;
+    `increasing-curve` and `overtake` (the closed-loop scenarios at their own speeds)."""
     from .controllers import Constant, Ramp, Sine
 
     v = speed_kmh / 3.6
@@ -791,8 +791,8 @@ def synthetic_recording(model: TractorSemitrailer, params: TruckParams, name: st
                         noise: dict | None = None, speed_kmh: float = 60.0):
     """Simulate the manoeuvre `name` with the "true" `params` and record it: the applied
     inputs (delta_f, drive slips) sampled every `dt` [s], and the `measured` signals (default
-    `MEASURED[name]`) with white noise of `noise` (default `NOISE`; `{}` for none), drawn with `key`. Returns an
-    `io.Recording` whose `meta` names the manoeuvre, noise levels and key."""
+    `MEASURED[name]`) with white noise of `noise` (default `NOISE`; `{}` for none), drawn with
+    `key`. Returns an `io.Recording` whose `meta` names the manoeuvre, noise levels and key."""
     from .io import Recording
     from .simulate import trajectory_columns
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from .state import I_VY, SL_ALPHA, SL_ANGLES, SL_RATES
 
+
 FEATURE_SCALE = {"vy": 1.0, "rate": 0.3, "roll": 0.05, "articulation": 0.2, "alpha": 0.05,
                  "delta_f": 0.05}
 """Typical magnitudes [m/s, rad/s, rad, rad, rad, rad] the features are divided by."""
