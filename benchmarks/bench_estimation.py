@@ -24,8 +24,11 @@ sys.path.insert(0, str(Path(__file__).parent))
 ROOT = Path(__file__).parent.parent
 ap = argparse.ArgumentParser()
 ap.add_argument("--runs", default="ramp-steer,sine-steer,lane-change")
+# the eight parameters the shipped truth changes (freeing fewer leaves the others wrong, and
+# the estimates biased)
 ap.add_argument("--free", default="axles.front.C_alpha,axles.drive.C_alpha,"
-                                  "axles.trailer.C_alpha,trailer.Izz,tractor.Izz")
+                                  "axles.trailer.C_alpha,trailer.h,trailer.Ixx,trailer.Izz,"
+                                  "tractor.Izz,axles.trailer.k_arb")
 ap.add_argument("--methods", default="lm,lbfgs,adam")
 ap.add_argument("--losses", default="output-error,multiple-shooting")
 ap.add_argument("--segment", type=float, default=2.0)

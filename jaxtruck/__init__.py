@@ -77,4 +77,4 @@ from .tyres import AbstractTyreModel as AbstractTyreModel, LinearTyre as LinearT
 try:
     __version__ = importlib.metadata.version("jaxtruck")
 except importlib.metadata.PackageNotFoundError:  # running from a source tree
-    __version__ = "0.4.0+local"
+    __version__ = "0.5.0+local"

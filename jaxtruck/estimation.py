@@ -260,7 +260,8 @@ class Problem(eqx.Module):
     runs: tuple[Segments, ...]
     scales: tuple[jax.Array, ...]  # per run `(m,)`: the signal scales
     defect_weight: float = eqx.field(static=True, default=100.0)
-    n_learn: int = eqx.field(static=True, default=0)  # weights of `model.learned` in w
+    n_learn: int = eqx.field(static=True, default=0)  # weights of the learned part in w
+    learn_attr: str = eqx.field(static=True, default="learned")  # which part of the model
 
     @property
     def experiments(self) -> tuple[Experiment, ...]:
@@ -278,13 +279,14 @@ class Problem(eqx.Module):
         return self.base.with_values(self.transform.names, self.transform.to_values(w[:self.k]))
 
     def model_at(self, w) -> TractorSemitrailer:
-        """The model with the learned residual's weights `w[k:k + n_learn]` (when learning)."""
+        """The model with the learned part's weights `w[k:k + n_learn]` (when learning)."""
         if self.n_learn == 0:
             return self.model
-        arrays, rest = eqx.partition(self.model.learned, eqx.is_inexact_array)
+        part = getattr(self.model, self.learn_attr)
+        arrays, rest = eqx.partition(part, eqx.is_inexact_array)
         unravel = jax.flatten_util.ravel_pytree(arrays)[1]
         learned = eqx.combine(unravel(w[self.k:self.k + self.n_learn]), rest)
-        return eqx.tree_at(lambda m: m.learned, self.model, learned)
+        return eqx.tree_at(lambda m: getattr(m, self.learn_attr), self.model, learned)
 
     def _zetas(self, w):
         """Per run `(n, n_y)` node offsets, row 0 zero."""
@@ -619,7 +621,7 @@ def _optax_step(problem: Problem, opt, lbfgs: bool, w, state, solve):
 
 def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Experiment],
         free: Sequence[str], *, method: str = "lm", loss: str = "output-error",
-        learn: bool = False, segment: float = 5.0, defect_weight: float = 100.0,
+        learn: bool | str = False, segment: float = 5.0, defect_weight: float = 100.0,
         steps: int = 100,
         learning_rate=0.05, rtol: float = 1e-8, atol: float = 1e-10,
         rel_std_max: float = 0.5, corr_max: float = 0.99,
@@ -637,9 +639,10 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
       node; the nodes, the full state at each segment's start, are estimated jointly with the
       parameters, started from the start parameters' simulation with measured states put in,
       and tied to the previous segment's end by defects weighted `defect_weight`).
-    - `learn`: also fit the weights of the model's learned residual (`model.learned`, e.g.
-      `residual.ResidualForces`; a hybrid model), jointly with `free` (which may then be
-      empty; to fit it after the physics, fit the physics first and pass its `params`).
+    - `learn`: also fit the weights of the model's learned residual (`True`: `model.learned`,
+      e.g. `residual.ResidualForces`; `"tyre"`: `model.tyre`, e.g. `residual.TyreResidual`),
+      jointly with `free` (which may then be empty; to fit it after the physics, fit the
+      physics first and pass its `params`). Every float array of that part is learned.
       Gradient methods only (`lbfgs`, `adam`): LM would need one forward tangent per weight.
       The standard errors of `free` are then conditional on the fitted weights.
     - `progress(step, loss)` is called after each step (LM: once, at the end); `solve`:
@@ -656,15 +659,21 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     if not experiments:
         raise ValueError("fit: no experiments")
     n_learn = 0
+    learn_attr = "learned" if learn is True else (learn or "learned")
+    if learn_attr not in ("learned", "tyre"):
+        raise ValueError(f"fit: learn must be True, False or 'tyre', got {learn!r}")
     if learn:
-        if model.learned is None:
-            raise ValueError("fit: learn=True but the model has no learned residual "
-                             "(TractorSemitrailer(learned=ResidualForces.mlp(key)))")
+        part = getattr(model, learn_attr)
+        if part is None or not jax.tree_util.tree_leaves(eqx.filter(part,
+                                                                    eqx.is_inexact_array)):
+            raise ValueError(f"fit: learn={learn!r} but the model has no learned residual "
+                             f"there (TractorSemitrailer(learned=ResidualForces.mlp(key)) or "
+                             f"tyre=TyreResidual.mlp(key))")
         if method == "lm":
             raise ValueError("fit: learn=True needs method 'lbfgs' or 'adam' (LM would need "
                              "one forward tangent per network weight)")
         n_learn = int(jax.flatten_util.ravel_pytree(
-            eqx.filter(model.learned, eqx.is_inexact_array))[0].shape[0])
+            eqx.filter(part, eqx.is_inexact_array))[0].shape[0])
     solve = {} if solve is None else dict(solve)
     transform = (Transform.around(params, free) if free or not learn else
                  Transform((), jnp.zeros(0, jnp.result_type(float)), ()))
@@ -678,11 +687,11 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     dtype = transform.start.dtype
     problem = Problem(model, params, transform, runs,
                       tuple(jnp.asarray([scales[n] for n in e.measured], dtype)
-                            for e in experiments), float(defect_weight), n_learn)
+                            for e in experiments), float(defect_weight), n_learn, learn_attr)
     w0 = jnp.zeros(problem.n_unknowns, transform.start.dtype)
     if n_learn:
         w0 = w0.at[problem.k:problem.k + n_learn].set(jax.flatten_util.ravel_pytree(
-            eqx.filter(model.learned, eqx.is_inexact_array))[0].astype(w0.dtype))
+            eqx.filter(part, eqx.is_inexact_array))[0].astype(w0.dtype))
     t0 = time.perf_counter()
     history = [0.5 * float(jnp.sum(_residuals(problem, w0, solve) ** 2))]
     if method == "lm":
@@ -786,19 +795,23 @@ MANOEUVRES = ("ramp-steer", "sine-steer", "lane-change", "slalom", "acceleration
               "increasing-curve", "overtake")
 
 
-def synthetic_recording(model: TractorSemitrailer, params: TruckParams, name: str, *,
-                        key, dt: float = 0.02, measured: Sequence[str] | None = None,
-                        noise: dict | None = None, speed_kmh: float = 60.0):
-    """Simulate the manoeuvre `name` with the "true" `params` and record it: the applied
-    inputs (delta_f, drive slips) sampled every `dt` [s], and the `measured` signals (default
-    `MEASURED[name]`) with white noise of `noise` (default `NOISE`; `{}` for none), drawn with
-    `key`. Returns an `io.Recording` whose `meta` names the manoeuvre, noise levels and key."""
+def synthetic_recording(model: TractorSemitrailer, params: TruckParams,
+                        name: str | Scenario, *, key, dt: float = 0.02,
+                        measured: Sequence[str] | None = None, noise: dict | None = None,
+                        speed_kmh: float = 60.0):
+    """Simulate the manoeuvre `name` (or any `Scenario`) with the "true" `params` and record
+    it: the applied inputs (delta_f, drive slips) sampled every `dt` [s], and the `measured`
+    signals (default `MEASURED[name]`, every one of `RECORDED` for a scenario) with white
+    noise of `noise` (default `NOISE`; `{}` for none), drawn with `key`. Returns an
+    `io.Recording` named after the manoeuvre, whose `meta` names it, the noise levels and
+    the initial speed."""
     from .io import Recording
     from .simulate import trajectory_columns
 
     noise = NOISE if noise is None else noise
+    sc = name if isinstance(name, Scenario) else manoeuvre(name, speed_kmh=speed_kmh)
+    name = sc.name
     measured = MEASURED.get(name, RECORDED) if measured is None else tuple(measured)
-    sc = manoeuvre(name, speed_kmh=speed_kmh)
     ts = np.arange(0.0, sc.duration + 1e-9, dt)
     tr = simulate(model, sc, params, ts=ts)
     cols = trajectory_columns(tr, params)

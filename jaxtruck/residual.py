@@ -1,5 +1,6 @@
-"""A learned residual beside the physics: generalised forces added to the 8 equations of
-motion of `model.TractorSemitrailer` (the hybrid model of issue 7).
+"""A learned residual beside the physics (the hybrid model of issue 7): generalised forces
+added to the 8 equations of motion of `model.TractorSemitrailer` (`ResidualForces`, generic),
+or a learned correction of the tyre force that reaches them the same way (`TyreResidual`).
 
 `ResidualForces` maps the state and input to 8 generalised forces on the generalised speeds
 (v_x, v_y [N]; roll, pitch, yaw of the tractor, then of the trailer [N m]) that
@@ -23,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .state import I_VY, SL_ALPHA, SL_ANGLES, SL_RATES
+from .tyres import AbstractTyreModel, LinearTyre
 
 
 FEATURE_SCALE = {"vy": 1.0, "rate": 0.3, "roll": 0.05, "articulation": 0.2, "alpha": 0.05,
@@ -65,3 +67,36 @@ class ResidualForces(eqx.Module):
     def __call__(self, x: jax.Array, u: jax.Array) -> jax.Array:
         f = features(x, u)
         return (self.force_scale * self.net(f.astype(self.force_scale.dtype))).astype(x.dtype)
+
+
+class TyreResidual(AbstractTyreModel):
+    """A learned correction of the tyres' lateral force, seated where the physics is wrong
+    when tyres saturate: F_y = F_y,base + `force_scale * net(alpha / 0.05, F_z / fz_scale)`
+    per station, one network shared by every station. The correction enters the equations of
+    motion as a generalised force through each station's partial velocities, exactly as the
+    physical tyre force does, so it generalises across manoeuvres wherever the physics of the
+    force's *seat* holds (a force that depends on the slip and the load only). `base` gives
+    the slip relaxation and the longitudinal force. Last layer zero: untrained, it is `base`."""
+
+    base: AbstractTyreModel
+    net: eqx.Module
+    force_scale: float = eqx.field(static=True, default=1e4)  # [N]
+    fz_scale: float = eqx.field(static=True, default=3e4)  # [N]
+
+    @classmethod
+    def mlp(cls, key, *, base: AbstractTyreModel | None = None, width: int = 16,
+            depth: int = 2) -> "TyreResidual":
+        net = eqx.nn.MLP(2, "scalar", width, depth, activation=jax.nn.tanh, key=key)
+        last = net.layers[-1]
+        net = eqx.tree_at(lambda n: (n.layers[-1].weight, n.layers[-1].bias), net,
+                          (jnp.zeros_like(last.weight), jnp.zeros_like(last.bias)))
+        return cls(LinearTyre() if base is None else base, net)
+
+    def slip_rate(self, alpha, vx_n, vy_n, sigma, v_min):
+        return self.base.slip_rate(alpha, vx_n, vy_n, sigma, v_min)
+
+    def forces(self, alpha, kappa, fz, C_alpha, C_kappa, mu):
+        fx, fy = self.base.forces(alpha, kappa, fz, C_alpha, C_kappa, mu)
+        feats = jnp.stack([alpha / 0.05, fz / self.fz_scale], -1)
+        dfy = jax.vmap(self.net)(feats.astype(self.net.layers[0].weight.dtype))
+        return fx, fy + self.force_scale * dfy.astype(fy.dtype)

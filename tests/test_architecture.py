@@ -33,7 +33,7 @@ ALLOWED = {
     "estimation": {"controllers", "distributions", "io", "model", "params", "scenarios",
                    "simulate", "state"},
     # a learned residual of the hybrid model: features of the state
-    "residual": {"state"},
+    "residual": {"state", "tyres"},
     "plotting": set(),
 }
 
