@@ -113,7 +113,7 @@ def initial_state(params: TruckParams, exp: Experiment) -> jax.Array:
 def _simulate_from(model, params, exp: Experiment, ts, y0, solve):
     """(`(len(ts), m)` the signals `exp.measured`, y at ts[-1]) of a simulation from y0 at
     ts[0] (traceable; ts may repeat its last value, as padding)."""
-    n = model.state_names(params).__len__()
+    n = len(model.state_names(params))
     ctrl = Resumed(_driver(exp), y0[n:])
     sc = Scenario(name="recording", duration=1.0, speed=exp.v0, controller=ctrl)
     idx = _signal_index(params, model)

@@ -225,6 +225,7 @@ def test_multiple_shooting_layout_and_block_jacobian():
     (a second method)."""
     import diffrax as dfx
     import equinox as eqx
+    import jax
 
     from jaxtruck.estimation import Problem, Segments, _state_history
 
@@ -253,18 +254,16 @@ def test_multiple_shooting_layout_and_block_jacobian():
     # the block Jacobian against plain forward mode over all 1 + 24 unknowns
     w = 0.01 * jnp.arange(pb_ms.n_unknowns) / pb_ms.n_unknowns
     r, J = eqx.filter_jit(lambda w: pb_ms.residuals_and_jacobian(w))(w)
-    J2 = eqx.filter_jit(jax_jacfwd(lambda w: pb_ms.residuals(w, adjoint=dfx.ForwardMode())))(w)
+    J2 = eqx.filter_jit(jax.jacfwd(lambda w: pb_ms.residuals(w, adjoint=dfx.ForwardMode())))(w)
     assert J.shape == (n_out + 24, 1 + 24)
     np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
 
 
-def jax_jacfwd(f):
+def test_fit_rejects_bad_settings():
     import jax
 
-    return jax.jacfwd(f)
+    from jaxtruck.residual import ResidualForces
 
-
-def test_fit_rejects_bad_settings():
     e = _short_run()
     with pytest.raises(ValueError, match="loss"):
         fit(MODEL, P, [e], ("trailer.Izz",), loss="k-step")
@@ -272,8 +271,7 @@ def test_fit_rejects_bad_settings():
         fit(MODEL, P, [e], ("trailer.Izz",), method="newton")
     with pytest.raises(ValueError, match="learned residual"):
         fit(MODEL, P, [e], (), method="adam", learn=True)
-    hybrid = jt.TractorSemitrailer(learned=__import__("jaxtruck.residual", fromlist=["x"])
-                                   .ResidualForces.mlp(__import__("jax").random.key(0)))
+    hybrid = jt.TractorSemitrailer(learned=ResidualForces.mlp(jax.random.key(0)))
     with pytest.raises(ValueError, match="lbfgs"):
         fit(hybrid, P, [e], (), method="lm", learn=True)
     with pytest.raises(ValueError, match="segment"):
