@@ -62,6 +62,7 @@ from .simulate import (
     simulate as simulate,
     trajectory_columns as trajectory_columns,
 )
+from .solvers import RK4 as RK4
 from .state import (
     INPUT_NAMES as INPUT_NAMES,
     STATE_NAMES as STATE_NAMES,

@@ -35,6 +35,7 @@ ALLOWED = {
     # a learned residual of the hybrid model: features of the state
     "residual": {"state", "tyres"},
     "plotting": set(),
+    "solvers": set(),
 }
 
 

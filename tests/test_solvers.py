@@ -1,0 +1,57 @@
+"""The fixed-step RK4 solver (`jaxtruck.solvers`): its stability polynomial exactly, its order
+on the truck against a Dopri8 reference, and its use in a batch."""
+
+import diffrax as dfx
+import jax.numpy as jnp
+import numpy as np
+
+import jaxtruck as jt
+from jaxtruck.ensemble import parameter_sets, rollout
+
+
+FIXED = dict(solver=jt.RK4(), stepsize_controller=dfx.ConstantStepSize())
+
+
+def test_one_step_is_the_fourth_order_taylor_polynomial():
+    """On y' = lambda y one RK4 step multiplies by 1 + z + z^2/2 + z^3/6 + z^4/24, z = h lambda
+    (the classical method's stability polynomial; an independent fact)."""
+    lam, h = -1.7, 0.3
+    sol = dfx.diffeqsolve(dfx.ODETerm(lambda t, y, a: lam * y), jt.RK4(), t0=0.0, t1=h, dt0=h,
+                          y0=jnp.array(1.0), stepsize_controller=dfx.ConstantStepSize())
+    z = h * lam
+    assert abs(float(sol.ys[-1]) - (1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)) < 1e-15
+
+
+def _ramp(duration):
+    v, delta, kappa = 50 / 3.6, np.radians(8.0), 0.002
+    ctrl = jt.OpenLoop(steer=jt.Ramp(delta, 5.0), kappa_left=jt.Constant(kappa),
+                       kappa_right=jt.Constant(kappa))
+    return jt.Scenario(name="ramp", duration=duration, speed=v, controller=ctrl)
+
+
+def test_order_four_on_the_truck():
+    """Error at the end of a 2 s ramp steer against Dopri8 (rtol = atol = 1e-12) for dt = 0.04,
+    0.02, 0.01 s: the fitted slope of log error against log dt is 4 +- 0.5."""
+    p, sc = jt.TruckParams.nominal(), _ramp(2.0)
+    ts = np.array([0.0, 2.0])
+    ref = jt.simulate(jt.TractorSemitrailer(), sc, p, ts=ts, solver=dfx.Dopri8(), rtol=1e-12,
+                      atol=1e-12, outputs=False).x[-1]
+    dts = np.array([0.04, 0.02, 0.01])
+    errs = [float(jnp.max(jnp.abs(jt.simulate(jt.TractorSemitrailer(), sc, p, ts=ts, dt0=dt,
+                                              outputs=False, **FIXED).x[-1] - ref)))
+            for dt in dts]
+    slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
+    assert abs(slope - 4.0) < 0.5, (errs, slope)
+
+
+def test_batch_equals_single_rollouts():
+    """`rollout` with RK4 over 3 parameter sets equals each sample's own `simulate`."""
+    p, sc = jt.TruckParams.nominal(), _ramp(1.0)
+    vals = jnp.array([[3.0e4], [3.3e4], [2.7e4]])
+    ps = parameter_sets(p, ("trailer.m",), vals)
+    ens = rollout(jt.TractorSemitrailer(), sc, ps, dt0=0.05, **FIXED)
+    for i, m in enumerate(np.asarray(vals)[:, 0]):
+        one = jt.simulate(jt.TractorSemitrailer(), sc, p.update({"trailer.m": float(m)}),
+                          dt0=0.05, outputs=False, **FIXED)
+        np.testing.assert_allclose(ens.trajectory.x[i], one.x, rtol=1e-12, atol=1e-12)
+    assert (ens.status == 0).all()
