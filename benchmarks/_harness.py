@@ -10,6 +10,17 @@ import time
 import jax
 
 
+_COMPILES = [0]
+
+
+def _count(name, duration, **kw):
+    if name == "/jax/core/compile/backend_compile_duration":
+        _COMPILES[0] += 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_count)
+
+
 def machine() -> dict:
     import diffrax
     import equinox
@@ -37,16 +48,22 @@ def compile_and_first(fn, *args) -> tuple[float, object]:
 
 def interleaved(cases: dict, repeats: int = 7, number: int = 1) -> dict:
     """Run every case `repeats` times, round-robin (so drift of a shared machine hits all cases
-    alike), each timing `number` calls. Returns {name: {"median_s", "min_s"}} per call."""
+    alike), each timing `number` calls. Returns {name: {"median_s", "min_s", "compiles"}} per
+    call; `compiles` counts XLA backend compilations during the timed calls (0 when nothing
+    retraces: the cases are warmed up first by the caller)."""
     times = {name: [] for name in cases}
+    compiles = dict.fromkeys(cases, 0)
     for _ in range(repeats):
         for name, (fn, args) in cases.items():
+            c0 = _COMPILES[0]
             t0 = time.perf_counter()
             for _ in range(number):
                 out = fn(*args)
             jax.block_until_ready(out)
             times[name].append((time.perf_counter() - t0) / number)
-    return {name: {"median_s": statistics.median(t), "min_s": min(t)} for name, t in times.items()}
+            compiles[name] += _COMPILES[0] - c0
+    return {name: {"median_s": statistics.median(t), "min_s": min(t), "compiles": compiles[name]}
+            for name, t in times.items()}
 
 
 def emit(result: dict):

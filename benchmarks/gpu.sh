@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
-# The GPU run of the ensemble benchmark, one command (a few minutes on one H100): throughput
-# of 1e4 ... 1e6 models of the paper's IC window in float64 and in float32, with the JAX,
-# Diffrax, Equinox and Optax of the machine's image (nothing to install; jaxtruck from this
-# checkout). Prints two JSON objects.
+# The GPU run, one command (a few minutes on one H100): throughput of 1e4 ... 1e6 models,
+# float64 and float32, with the JAX, Diffrax, Equinox and Optax of the machine's image (nothing
+# to install; jaxtruck from this checkout):
+#   1. the paper's IC window (adaptive Tsit5, closed loop), bench_ensemble.py;
+#   2. the suite's open-loop ramp steer with fixed-step RK4 (dt 0.05 s), run.py --cases
+#      throughput (its CasADi rows are skipped where CasADi is not installed).
+# Prints four JSON objects.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
@@ -10,4 +13,6 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader ||
 for dtype in "" --float32; do
   python3 benchmarks/bench_ensemble.py --devices 1 --skip-window --skip-study \
     --sizes 1e4,1e5,1e6 --chunk-size 262144 $dtype
+  python3 benchmarks/run.py --devices 1 --cases throughput --sizes 1e4,1e5,1e6 \
+    --chunk-size 262144 --repeats 2 $dtype
 done

@@ -1,5 +1,5 @@
-"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn`, `make-data`, `fit`
-and `params`."""
+"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn`, `make-data`, `fit`,
+`bench` and `params`."""
 
 import argparse
 import sys
@@ -701,6 +701,34 @@ def _cmd_warn(args):
     return 0
 
 
+def _find_suite():
+    """`benchmarks/run.py` of the source checkout: next to the package (an editable install or
+    a source tree), else in the working directory or one above it."""
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parents[1]
+    for root in (here, Path.cwd(), *Path.cwd().parents):
+        suite = root / "benchmarks" / "run.py"
+        if suite.is_file():
+            return suite
+    return None
+
+
+def _bench(suite_args) -> int:
+    """Run the benchmark suite (`benchmarks/run.py`) in a fresh process, so that its host
+    devices (XLA_FLAGS) are set before JAX starts; its JSON goes to stdout. Every argument
+    after `bench` is the suite's (`jaxtruck bench --help` prints its help)."""
+    import subprocess
+
+    suite = _find_suite()
+    if suite is None:
+        print("jaxtruck: error: bench runs benchmarks/run.py of a source checkout (the "
+              "benchmarks and their baselines are not installed with the package); run it "
+              "from a clone of the repository, after pip install -e '.[bench]'", file=sys.stderr)
+        return 2
+    return subprocess.call([sys.executable, str(suite), *suite_args])
+
+
 def _host_devices(argv):
     """`predict` shards its samples over host devices, one per core by default (one CPU device
     uses one core for this workload). XLA reads the flag when the backend starts, which
@@ -728,6 +756,8 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", "--float32" not in argv)
     if argv[:1] in (["predict"], ["warn"]):
         _host_devices(argv)
+    if argv[:1] == ["bench"]:  # all further arguments are the suite's (argparse would eat them)
+        return _bench(argv[1:])
     from .params import ParameterError
     from .scenarios import SCENARIOS
     from .sensitivity import METHODS, PAPER_PARAMETERS
@@ -899,6 +929,13 @@ def main(argv=None) -> int:
     ft.add_argument("--plot", metavar="DIR", help="measured vs start vs fitted, per run")
     add_solver(ft, 1e-6, 1e-8)
     ft.set_defaults(func=_cmd_fit)
+
+    bn = sub.add_parser(
+        "bench", help="the benchmark suite against SciPy and CasADi baselines (source checkout)",
+        description="Runs benchmarks/run.py (see its --help and benchmarks/README.md): every "
+                    "further argument is passed on, e.g. jaxtruck bench --cases window,"
+                    "throughput --repeats 7 --out bench.json.")
+    bn.add_argument("suite_args", nargs="*", help="arguments of benchmarks/run.py")
 
     pp = sub.add_parser("params", help="print the (nominal or given) parameters as TOML")
     add_params(pp)

@@ -167,3 +167,15 @@ def test_predict_rejects_bad_input_with_the_unit():
     assert r.returncode == 2 and "twice" in r.stderr
     r = _run("predict", "--reinit", "0.013")
     assert r.returncode == 2 and "reinit = 0.013 s" in r.stderr
+
+
+def test_bench_runs_the_suite_of_the_checkout(capfd, monkeypatch):
+    """`jaxtruck bench ARGS` runs benchmarks/run.py with ARGS (here its --help, in a child
+    process); outside a checkout it is a clear error."""
+    import jaxtruck.cli as cli
+
+    r = _run("bench", "--help")
+    assert r.returncode == 0 and "usage: run.py" in r.stdout and "--cases" in r.stdout
+    monkeypatch.setattr(cli, "_find_suite", lambda: None)
+    assert cli.main(["bench", "--cases", "flops"]) == 2
+    assert "source checkout" in capfd.readouterr().err
