@@ -134,12 +134,14 @@ def jt_single(kind, tol_or_dt):
 
 def error(x, ref) -> float:
     """max |x - ref| / range(ref) over saved points and states (`(T, n)` arrays); None without
-    a reference (float32 runs: their errors come from the float32 case of a float64 run)."""
+    a reference (float32 runs: their errors come from the float32 case of a float64 run);
+    "diverged" where the solution is not finite (RK4 beyond its stability limit)."""
     if ref is None:
         return None
     x, ref = np.asarray(x, float), np.asarray(ref, float)
     rng = np.maximum(np.abs(ref).max(0), 1e-9)
-    return float(np.max(np.abs(x - ref) / rng))
+    e = float(np.max(np.abs(x - ref) / rng))
+    return e if np.isfinite(e) else "diverged"
 
 
 RESULT = {"machine": machine(), "workload": {
@@ -158,7 +160,10 @@ if cb is not None and REF is not None:
 
 def window_error(xs, refs):
     """The largest `error` over the samples of a batch `(N, T, n)`."""
-    return None if refs is None else max(error(a, b) for a, b in zip(xs, refs))
+    if refs is None:
+        return None
+    errs = [error(a, b) for a, b in zip(xs, refs)]
+    return "diverged" if "diverged" in errs else max(errs)
 
 
 def params_batch(values):
@@ -233,7 +238,7 @@ def case_single():
         best = {}
         for name, fam in family.items():
             r = rows[name]
-            if r["error"] <= budget and (fam not in best or
+            if r["error"] != "diverged" and r["error"] <= budget and (fam not in best or
                                          r["median_s"] < rows[best[fam]]["median_s"]):
                 best[fam] = name
         table = {fam: {"setting": name, "median_s": rows[name]["median_s"],
