@@ -264,7 +264,10 @@ def case_window():
             fn = jt_ensemble(kind, v, devs[:nd])
             c, out = compile_and_first(fn, ps)
             name = f"jaxtruck {kind} {v:g}, {nd} device(s)"
-            rows[name] = {"compile_s": c, "error": window_error(out.trajectory.x, ref)}
+            steps = np.asarray(out.trajectory.num_steps)
+            # under vmap an adaptive batch steps in lockstep until its slowest sample is done
+            rows[name] = {"compile_s": c, "error": window_error(out.trajectory.x, ref),
+                          "steps_max": int(steps.max()), "steps_mean": float(steps.mean())}
             cases[name] = (fn, (ps,))
     if cb is not None:
         try:
@@ -455,11 +458,14 @@ def case_flops(window_rows):
            "dgemm_peak_flops_per_s": peak, "cases": {}}
     n_steps = int(round(T_END / 0.05))
     for name, row in (window_rows or {}).items():
-        if "rk4 0.05" in name and "median_s" in row:
-            evals = 100 * n_steps * 4
-            achieved = evals * flops / row["median_s"]
-            out["cases"][name] = {"rhs_evaluations": evals, "flops_per_s": achieved,
-                                  "fraction_of_peak": achieved / peak}
+        if "median_s" not in row or not name.startswith("jaxtruck"):
+            continue
+        # per sample: RK4 4 evaluations per step; Tsit5 5 per step (first same as last) + 1,
+        # over the batch's lockstep steps (rejected steps included)
+        evals = 100 * (n_steps * 4 if "rk4" in name else row["steps_max"] * 5 + 1)
+        achieved = evals * flops / row["median_s"]
+        out["cases"][name] = {"rhs_evaluations": evals, "flops_per_s": achieved,
+                              "fraction_of_peak": achieved / peak}
     out["ideal_rollouts_per_s"] = peak / (n_steps * 4 * flops)
     return out
 
