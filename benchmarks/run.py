@@ -113,11 +113,14 @@ def samples(n: int, seed: int = 0) -> np.ndarray:
 
 
 def jt_solve(kind: str, tol_or_dt: float) -> dict:
-    """simulate keywords: ("tsit5", rtol) adaptive with atol = rtol / 100, ("rk4", dt)."""
+    """simulate keywords: ("tsit5", rtol) adaptive with atol = rtol / 100, ("rk4", dt) in
+    Diffrax's loop, ("rk4-scan", dt) the same steps in a lax.scan, ("dopri8", tol)."""
     if kind == "tsit5":
         return dict(rtol=tol_or_dt, atol=tol_or_dt / 100)
     if kind == "dopri8":
         return dict(solver=dfx.Dopri8(), rtol=tol_or_dt, atol=tol_or_dt)
+    if kind == "rk4-scan":  # the same RK4 steps in a lax.scan (simulate's fixed_steps)
+        return dict(solver=RK4(), dt0=tol_or_dt, fixed_steps=int(round(T_END / tol_or_dt)))
     return dict(solver=RK4(), stepsize_controller=dfx.ConstantStepSize(), dt0=tol_or_dt)
 
 
@@ -196,7 +199,8 @@ def case_single():
     fastest setting of each tool within each error budget (matched accuracy)."""
     rows, cases, family = {}, {}, {}
     ladder = [("tsit5", v) for v in (1e-4, 1e-6, 1e-8, 1e-10)] + [
-        ("rk4", v) for v in (0.1, 0.05, 0.025, 0.01)]
+        ("rk4", v) for v in (0.1, 0.05, 0.025, 0.01)] + [
+        ("rk4-scan", v) for v in (0.05, 0.025, 0.01)]
     for kind, v in ladder:
         fn = jt_single(kind, v)
         c, (x, steps) = compile_and_first(fn, P)
@@ -259,7 +263,7 @@ def case_window():
     ref = None if args.float32 else np.asarray(jax.vmap(ref_fn)(ps)[0])
     rows, cases = {}, {}
     devs = jax.devices()
-    for kind, v in (("tsit5", 1e-6), ("tsit5", 1e-4), ("rk4", 0.05)):
+    for kind, v in (("tsit5", 1e-6), ("tsit5", 1e-4), ("rk4", 0.05), ("rk4-scan", 0.05)):
         for nd in sorted({1, len(devs)}):
             fn = jt_ensemble(kind, v, devs[:nd])
             c, out = compile_and_first(fn, ps)
@@ -301,17 +305,22 @@ def case_window():
 
 
 def case_throughput():
-    """Rollouts per second for N samples: jaxtruck RK4 dt 0.05 on every device against the
-    CasADi C-RK4 map on 2 threads (first call, with compilation, apart)."""
+    """Rollouts per second for N samples: jaxtruck RK4 dt 0.05 (the lax.scan path, and
+    Diffrax's loop for comparison) on every device against the CasADi C-RK4 map on 2 threads
+    (first call, with compilation, apart)."""
     rows = {}
     devs = jax.devices()
     for n in (int(float(s)) for s in args.sizes.split(",")):
         ps = params_batch(samples(n, seed=1))
-        fn = jt_ensemble("rk4", 0.05, devs)
+        fn = jt_ensemble("rk4-scan", 0.05, devs)
         c, _ = compile_and_first(fn, ps)
-        t = interleaved({"jaxtruck": (fn, (ps,))}, repeats=max(1, min(args.repeats, 3)))
+        loop = jt_ensemble("rk4", 0.05, devs)
+        compile_and_first(loop, ps)
+        t = interleaved({"jaxtruck": (fn, (ps,)), "loop": (loop, (ps,))},
+                        repeats=max(1, min(args.repeats, 3)))
         row = {"jaxtruck_first_s": c, "jaxtruck_s": t["jaxtruck"]["median_s"],
-               "jaxtruck_per_s": n / t["jaxtruck"]["median_s"]}
+               "jaxtruck_per_s": n / t["jaxtruck"]["median_s"],
+               "jaxtruck_diffrax_loop_per_s": n / t["loop"]["median_s"]}
         if cb is not None:
             try:
                 f, _ = casadi_rk4(0.05, n)
@@ -348,7 +357,8 @@ def case_sensitivities():
     scale = np.maximum(np.abs(R).max(0), 1e-12)
     err = lambda J: float(np.max(np.abs(np.asarray(J) - R) / scale))  # noqa: E731
     rows, cases = {}, {}
-    for kind, v in (("tsit5", 1e-6), ("tsit5", 1e-8), ("rk4", 0.05), ("rk4", 0.025)):
+    for kind, v in (("tsit5", 1e-6), ("tsit5", 1e-8), ("rk4", 0.05), ("rk4", 0.025),
+                    ("rk4-scan", 0.025)):
         jac, fwd = jt_sens(kind, v)
         c, J = compile_and_first(jac, th)
         cf, _ = compile_and_first(fwd, th)
@@ -493,7 +503,7 @@ def window_child():
     ps = params_batch(samples(100))
     devs = jax.devices()
     cases, saved, rows = {}, {}, {}
-    for kind, v in (("rk4", 0.05), ("tsit5", 1e-6)):
+    for kind, v in (("rk4-scan", 0.05), ("tsit5", 1e-6)):
         fn = jt_ensemble(kind, v, devs)
         c, out = compile_and_first(fn, ps)
         name = f"jaxtruck {kind} {v:g}, {len(devs)} device(s), float32"

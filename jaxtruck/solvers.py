@@ -11,11 +11,16 @@ takes the same steps. Its error is not controlled: measure it against the adapti
 estimate (`b_error` is zero), so an adaptive step-size controller would never reject a step:
 do not pair it with `PIDController`. Dense output is Hermite cubic from the end-point slopes
 of each step (exact at the step ends, third order between them).
+
+`simulate(..., solver=RK4(), dt0=dt, fixed_steps=n)` integrates with `rk4_scan` instead: the
+same steps in a `lax.scan`, faster in a batch, saving at ts on the step grid.
 """
 
 from typing import ClassVar
 
 import diffrax as dfx
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -36,3 +41,21 @@ class RK4(dfx.AbstractERK):
     def order(self, terms):
         del terms
         return 4
+
+
+def rk4_scan(field, y0, t0, dt, n_steps: int, args):
+    """`(n_steps + 1, len(y0))`: y at t0, t0 + dt, ..., t0 + n_steps dt by the same RK4 as
+    `RK4`, stepped by `lax.scan` instead of Diffrax's loop (no step-size logic, error estimate
+    or dense output to carry): 1.22-1.42x faster in a batch on the 2-core machine
+    (`benchmarks/README.md`). `field(t, y, args)`; `n_steps` is static."""
+    def step(y, t):
+        k1 = field(t, y, args)
+        k2 = field(t + dt / 2, y + dt / 2 * k1, args)
+        k3 = field(t + dt / 2, y + dt / 2 * k2, args)
+        k4 = field(t + dt, y + dt * k3, args)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return y, y
+
+    times = t0 + dt * jnp.arange(n_steps, dtype=y0.dtype)
+    _, ys = jax.lax.scan(step, y0, times)
+    return jnp.concatenate([y0[None], ys])

@@ -2,8 +2,10 @@
 on the truck against a Dopri8 reference, and its use in a batch."""
 
 import diffrax as dfx
+import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxtruck as jt
 from jaxtruck.ensemble import parameter_sets, rollout
@@ -55,3 +57,40 @@ def test_batch_equals_single_rollouts():
                           dt0=0.05, outputs=False, **FIXED)
         np.testing.assert_allclose(ens.trajectory.x[i], one.x, rtol=1e-12, atol=1e-12)
     assert (ens.status == 0).all()
+
+
+def test_scan_path_takes_the_same_steps_as_diffrax():
+    """`fixed_steps` (lax.scan) against Diffrax's loop with the same RK4: the same states on
+    the step grid, in a batch too, and the same forward-mode derivative."""
+    p, sc = jt.TruckParams.nominal(), _ramp(2.0)
+    ts = np.linspace(0.0, 2.0, 21)  # every second step of dt = 0.05
+    m = jt.TractorSemitrailer()
+    loop = jt.simulate(m, sc, p, ts=ts, dt0=0.05, outputs=False, **FIXED)
+    scan = jt.simulate(m, sc, p, ts=ts, dt0=0.05, outputs=False, solver=jt.RK4(),
+                       fixed_steps=40)
+    np.testing.assert_allclose(scan.x, loop.x, rtol=1e-12, atol=1e-12)
+    assert int(scan.num_steps) == 40 and bool(scan.success)
+    ps = parameter_sets(p, ("trailer.m",), jnp.array([[3.0e4], [3.3e4]]))
+    ens = rollout(m, sc, ps, ts=ts, dt0=0.05, solver=jt.RK4(), fixed_steps=40)
+    one = jt.simulate(m, sc, p.update({"trailer.m": 3.3e4}), ts=ts, dt0=0.05, outputs=False,
+                      **FIXED)
+    np.testing.assert_allclose(ens.trajectory.x[1], one.x, rtol=1e-12, atol=1e-12)
+
+    def final(izz, **kw):
+        return jt.simulate(m, sc, p.set("trailer.Izz", izz), ts=ts, dt0=0.05, outputs=False,
+                           validate=False, **kw).x[-1]
+
+    izz = jnp.asarray(float(p.trailer.Izz))
+    d_scan = jax.jacfwd(lambda v: final(v, solver=jt.RK4(), fixed_steps=40))(izz)
+    d_loop = jax.jacfwd(lambda v: final(v, adjoint=dfx.ForwardMode(), **FIXED))(izz)
+    np.testing.assert_allclose(d_scan, d_loop, rtol=1e-9, atol=1e-12 * float(
+        jnp.abs(d_loop).max()))
+
+
+def test_scan_path_needs_rk4_and_a_step():
+    p, sc = jt.TruckParams.nominal(), _ramp(1.0)
+
+    with pytest.raises(ValueError, match="fixed_steps needs solver=RK4"):
+        jt.simulate(jt.TractorSemitrailer(), sc, p, dt0=0.05, fixed_steps=20)
+    with pytest.raises(ValueError, match="dt0"):
+        jt.simulate(jt.TractorSemitrailer(), sc, p, solver=jt.RK4(), fixed_steps=20)
