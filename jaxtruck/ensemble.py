@@ -36,7 +36,7 @@ from .distributions import AbstractDistribution
 from .model import TractorSemitrailer
 from .params import TruckParams
 from .scenarios import Scenario
-from .simulate import Trajectory, simulate
+from .simulate import Trajectory, check_fixed_steps, simulate
 
 
 STATUS = ("ok",
@@ -222,6 +222,9 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     x0 = np.broadcast_to(np.asarray(x0), (n,) + np.shape(x0)[-1:])
     ts = scenario.save_times() if ts is None else ts
     ts = np.broadcast_to(np.asarray(ts, x0.dtype), (n,) + np.shape(ts)[-1:])
+    if solve.get("fixed_steps") is not None and solve.get("dt0") is not None:
+        # (inside the batch ts are traced: checked here; simulate names a missing dt0)
+        check_fixed_steps(ts, solve.get("dt0"), int(solve["fixed_steps"]))
     solve = dict(solve, outputs=outputs)
 
     mesh = device_mesh(devices)

@@ -172,6 +172,25 @@ def _solve(model, scenario, controller, params, x0, ts, solver, stepsize_control
     return sol_ts, xs, zs, us, u_rate, outs, path_outs, result, stats
 
 
+def check_fixed_steps(ts, dt0: float, fixed_steps: int) -> None:
+    """Raise `ValueError` unless the save times `ts` [s] (any leading batch axes) lie on the
+    step grid ts[0] + k dt0, k = 0 ... fixed_steps, of `simulate(..., fixed_steps=...)`.
+    Traced `ts` are not checked (they cannot be read while tracing)."""
+    try:
+        t = np.asarray(ts, dtype=float)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return
+    t = t.reshape(-1, t.shape[-1])
+    k = (t - t[:, :1]) / dt0
+    off = np.abs(k - np.round(k)).max()
+    if off > 1e-6 or k.max() > fixed_steps + 1e-6 or k.min() < -1e-6:
+        raise ValueError(
+            f"simulate: with fixed_steps={fixed_steps} and dt0={dt0} s the save times ts [s] "
+            f"must lie on the step grid ts[0] + k dt0, k = 0..{fixed_steps} (got times "
+            f"{float(t.min()):g}..{float(t.max()):g} s, {off:.3g} steps off the grid); pass "
+            "ts on that grid, e.g. ts[0] + dt0 * arange(fixed_steps + 1)")
+
+
 def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
              x0: jax.Array | None = None, controller: AbstractController | None = None,
              solver: dfx.AbstractSolver | None = None, rtol: float = 1e-6, atol: float = 1e-8,
@@ -220,6 +239,7 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
                              f"fixed_steps >= 1 (got solver={solver!r}, dt0={dt0!r}, "
                              f"fixed_steps={fixed_steps!r})")
         fixed_steps = int(fixed_steps)
+        check_fixed_steps(scenario.save_times() if ts is None else ts, dt0, fixed_steps)
     controller = scenario.controller if controller is None else controller
     solver = dfx.Tsit5() if solver is None else solver
     if stepsize_controller is None:

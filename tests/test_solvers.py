@@ -94,3 +94,19 @@ def test_scan_path_needs_rk4_and_a_step():
         jt.simulate(jt.TractorSemitrailer(), sc, p, dt0=0.05, fixed_steps=20)
     with pytest.raises(ValueError, match="dt0"):
         jt.simulate(jt.TractorSemitrailer(), sc, p, solver=jt.RK4(), fixed_steps=20)
+
+
+def test_scan_path_rejects_save_times_off_its_grid():
+    """ts between steps, or beyond the last, are an error naming the grid (simulate and
+    rollout), not states read at the nearest step."""
+    p, sc = jt.TruckParams.nominal(), _ramp(1.0)
+    m = jt.TractorSemitrailer()
+    with pytest.raises(ValueError, match="step grid"):
+        jt.simulate(m, sc, p, ts=np.linspace(0.0, 1.0, 31), solver=jt.RK4(), dt0=0.05,
+                    fixed_steps=20)
+    with pytest.raises(ValueError, match="step grid"):
+        jt.simulate(m, sc, p, ts=np.linspace(0.0, 1.0, 21), solver=jt.RK4(), dt0=0.05,
+                    fixed_steps=10)
+    ps = parameter_sets(p, ("trailer.m",), jnp.array([[3.0e4]]))
+    with pytest.raises(ValueError, match="step grid"):  # the scenario's 0.01 s save times
+        rollout(m, sc, ps, solver=jt.RK4(), dt0=0.05, fixed_steps=20)
