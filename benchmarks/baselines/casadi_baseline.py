@@ -41,8 +41,7 @@ def rhs_function(p: dict, free=(), **inputs) -> ca.Function:
 def cvodes(p: dict, free, ts, *, rtol=1e-6, atol=1e-8, **inputs) -> ca.Function:
     """F(x0, theta) -> states `(n, len(ts) - 1)` at ts[1:] by CVODES. CasADi's default for
     `cvodes` is BDF with Newton iterations (for stiff problems); this model is not stiff, so
-    the non-stiff choice, Adams with functional iteration, is used (the faster of the two here:
-    see `benchmarks/README.md`)."""
+    the non-stiff choice, Adams with functional iteration, is used (BDF was not timed)."""
     x, t, theta, xd = symbolic_model(p, free, **inputs)
     dae = {"x": x, "t": t, "p": theta, "ode": xd}
     opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
