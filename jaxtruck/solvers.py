@@ -46,7 +46,7 @@ class RK4(dfx.AbstractERK):
 def rk4_scan(field, y0, t0, dt, n_steps: int, args):
     """`(n_steps + 1, len(y0))`: y at t0, t0 + dt, ..., t0 + n_steps dt by the same RK4 as
     `RK4`, stepped by `lax.scan` instead of Diffrax's loop (no step-size logic, error estimate
-    or dense output to carry): 1.22-1.42x faster in a batch on the 2-core machine
+    or dense output to carry): 1.05-1.2x faster in a batch on the 2-core machine
     (`benchmarks/README.md`). `field(t, y, args)`; `n_steps` is static."""
     def step(y, t):
         k1 = field(t, y, args)
