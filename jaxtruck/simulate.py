@@ -225,9 +225,10 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
       sets that validation rejects, such as zero tyre stiffness for an energy test.
     - `fixed_steps`: with `solver=RK4()` and `dt0`, take exactly this many RK4 steps of `dt0`
       from ts[0] in a `lax.scan` (`solvers.rk4_scan`) instead of Diffrax's loop: the same
-      states, 1.05-1.2x faster in a batch. `ts` must lie on that grid (each is read at its
-      nearest step) and within it; `stepsize_controller`, `max_steps` and `adjoint` are
-      unused (the scan is differentiated directly).
+      states, 1.05-1.2x faster in a batch. `ts` must lie on that grid and within it
+      (`check_fixed_steps`: a `ValueError` when ts is concrete; traced ts are read at their
+      nearest step); `stepsize_controller`, `max_steps` and `adjoint` are unused (the scan
+      is differentiated directly).
 
     **Returns:** a `Trajectory`.
     """
