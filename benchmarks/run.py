@@ -25,6 +25,7 @@ JAX is imported (unless XLA_FLAGS is already set); the 1-device cases use the fi
 """
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -169,6 +170,12 @@ def window_error(xs, refs):
     return "diverged" if "diverged" in errs else max(errs)
 
 
+@functools.lru_cache
+def window_reference() -> np.ndarray:
+    """`(100, T, n)` the reference states of the window's samples (`samples(100)`)."""
+    return np.asarray(jax.vmap(ref_fn)(params_batch(samples(100)))[0])
+
+
 def params_batch(values):
     return parameter_sets(P, FREE, jnp.asarray(values, DTYPE))
 
@@ -183,7 +190,10 @@ def jt_ensemble(kind, tol_or_dt, devices):
     return run
 
 
-def casadi_rk4(dt, n):
+@functools.lru_cache
+def casadi_rk4(dt):
+    """The compiled C RK4 rollout of step dt (built once per step; the sample count is the
+    `map`'s) and its build + compile seconds."""
     build = tempfile.mkdtemp(prefix="jaxtruck-casadi-")
     t0 = time.perf_counter()
     f = cb.rk4_c(P_DICT, FREE, dt, int(round(T_END / dt)), build, **INPUTS)
@@ -224,7 +234,7 @@ def case_single():
             cases[name], family[name] = (lambda F=F: F(X0, THETA0), ()), "casadi cvodes"
         try:
             for dt in (0.05, 0.025, 0.01):
-                f, build = casadi_rk4(dt, 1)
+                f, build = casadi_rk4(dt)
                 x = np.asarray(f(X0, THETA0)).T
                 every = int(round(DT_SAVE / dt))
                 name = f"casadi rk4-c dt {dt:g}"
@@ -260,7 +270,7 @@ def case_window():
     CasADi C-RK4 `map` on 2 threads (same method and step) and the SciPy loop."""
     vals = samples(100)
     ps = params_batch(vals)
-    ref = None if args.float32 else np.asarray(jax.vmap(ref_fn)(ps)[0])
+    ref = None if args.float32 else window_reference()
     rows, cases = {}, {}
     devs = jax.devices()
     for kind, v in (("tsit5", 1e-6), ("tsit5", 1e-4), ("rk4", 0.05), ("rk4-scan", 0.05)):
@@ -275,7 +285,7 @@ def case_window():
             cases[name] = (fn, (ps,))
     if cb is not None:
         try:
-            f, build = casadi_rk4(0.05, 100)
+            f, build = casadi_rk4(0.05)
             m = cb.mapped(f, 100, 2)
             X0s, TH = np.tile(X0[:, None], (1, 100)), vals.T
             x = np.asarray(m(X0s, TH)).reshape(24, 100, -1)
@@ -323,7 +333,7 @@ def case_throughput():
                "jaxtruck_diffrax_loop_per_s": n / t["loop"]["median_s"]}
         if cb is not None:
             try:
-                f, _ = casadi_rk4(0.05, n)
+                f, _ = casadi_rk4(0.05)
                 m = cb.mapped(f, n, 2)
                 X0s, TH = np.tile(X0[:, None], (1, n)), samples(n, seed=1).T
                 t = interleaved({"casadi": (lambda: m(X0s, TH), ())},
@@ -342,8 +352,7 @@ def jt_sens(kind, v):
     ts = jnp.asarray(TS, DTYPE)
 
     def x_of(theta):
-        p = parameter_sets(P, FREE, theta[None])
-        p = jax.tree.map(lambda a: a[0], p)
+        p = P.with_values(FREE, theta)
         return jt.simulate(MODEL, SCEN, p, ts=ts, outputs=False, validate=False, **solve).x
     return jax.jit(jax.jacfwd(x_of)), jax.jit(x_of)
 
@@ -411,7 +420,7 @@ def case_pem():
     ts = jnp.asarray(TS, DTYPE)
 
     def loss(theta, adjoint=None):
-        p = jax.tree.map(lambda a: a[0], parameter_sets(P, FREE, theta[None]))
+        p = P.with_values(FREE, theta)
         kw = {} if adjoint is None else {"adjoint": adjoint}
         x = jt.simulate(MODEL, SCEN, p, ts=ts, outputs=False, validate=False, **kw).x
         return 0.5 * jnp.sum(((x[:, idx] - y) / s) ** 2)
@@ -491,7 +500,7 @@ def case_float32():
         if proc.returncode != 0:
             return {"failed": proc.stderr[-2000:]}
         child = json.loads(proc.stdout)
-        ref = np.asarray(jax.vmap(ref_fn)(params_batch(samples(100)))[0])
+        ref = window_reference()
         with np.load(path) as z:
             for key in z.files:
                 child["cases"][key]["error_vs_float64_reference"] = window_error(z[key], ref)

@@ -48,12 +48,14 @@ def rk4_scan(field, y0, t0, dt, n_steps: int, args):
     `RK4`, stepped by `lax.scan` instead of Diffrax's loop (no step-size logic, error estimate
     or dense output to carry): 1.05-1.2x faster in a batch on the 2-core machine
     (`benchmarks/README.md`). `field(t, y, args)`; `n_steps` is static."""
+    tab = _rk4_tableau  # the same coefficients as the Diffrax solver, by construction
+
     def step(y, t):
-        k1 = field(t, y, args)
-        k2 = field(t + dt / 2, y + dt / 2 * k1, args)
-        k3 = field(t + dt / 2, y + dt / 2 * k2, args)
-        k4 = field(t + dt, y + dt * k3, args)
-        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ks = [field(t, y, args)]
+        for c, a in zip(tab.c, tab.a_lower):
+            dy = sum(float(ai) * k for ai, k in zip(a, ks) if ai != 0.0)
+            ks.append(field(t + float(c) * dt, y + dt * dy, args))
+        y = y + dt * sum(float(b) * k for b, k in zip(tab.b_sol, ks))
         return y, y
 
     times = t0 + dt * jnp.arange(n_steps, dtype=y0.dtype)
