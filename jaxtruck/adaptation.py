@@ -1,5 +1,5 @@
 """Speed adaptation from the ensemble's predictions, and its evaluation against true plants
-the supervisor does not know (the paper's section V-C, its Fig 7).
+the supervisor does not know (the paper's section V-B-1, its Fig 7).
 
 **The loop** (`adapt`): the true vehicle runs the scenario's path follower with a speed limit
 (`controllers.SpeedLimited`). Every `interval` seconds (1 s) the supervisor predicts the next
@@ -505,6 +505,45 @@ class Evaluation(eqx.Module):
             "no failed solve": bool(ok.all()),
         }
 
+    def arrays(self, route_end: float) -> dict[str, np.ndarray]:
+        """Named NumPy arrays of the `jaxtruck warn` npz layout (`WARN_LAYOUT`); `route_end`
+        [m] the scenario's (`Scenario.route_end`), for the nominal plant's `t_end`."""
+        ev, rows, checks = self, self.table(), self.checks()
+        arrays = {"t_decision": ev.run.t_decision, "t_prediction": ev.run.t_prediction,
+                  "plant_values": ev.values, "wrt": np.array(ev.names),
+                  "indicators": np.array(INDICATORS),
+                  "level": ev.run.level, "command": ev.run.command, "v_free": ev.run.v_free,
+                  "exceedance": ev.run.risk.exceedance, "worst": ev.run.risk.worst_selected,
+                  "without_t": ev.baseline_t, "with_t": ev.run.t,
+                  "table_names": np.array([r[0] for r in rows]),
+                  "table_without": np.array([r[1] for r in rows]),
+                  "table_with": np.array([r[2] for r in rows]),
+                  "check_names": np.array(list(checks)),
+                  "check_passed": np.array(list(checks.values())),
+                  "active_indicators": np.array(ev.run.indicators)}
+        base_x = {"roll_s": ev.baseline_roll_s, "vx": ev.baseline_vx}
+        for name in ("roll_t", "roll_s", "roll_rate_s", "vx"):
+            arrays[f"with_{name}"] = ev.run.state(name)
+            if name in base_x:
+                arrays[f"without_{name}"] = base_x[name]
+        arrays["with_target"], arrays["with_s_path"] = ev.run.target, ev.run.s
+        for i, name in enumerate(INDICATORS):
+            arrays[f"ratio_{name}"] = ev.run.ratio[..., i]
+        for prefix, o in (("without_", ev.baseline), ("with_", ev.adapted)):
+            for field in ("t_complete", "peak", "peak_roll_s", "oscillations", "lane_events",
+                          "min_speed", "failed"):
+                arrays[prefix + field] = getattr(o, field)
+        for flag, run in (("without", ev.nominal_without), ("with", ev.nominal_with)):
+            pre = f"nominal_{flag}_"
+            arrays.update({pre + "t": run.t, pre + "roll_s": run.state("roll_s")[0],
+                           pre + "vx": run.state("vx")[0], pre + "target": run.target[0],
+                           pre + "level": run.level[0],
+                           pre + "roll_s_lower": run.roll_s_lower[0],
+                           pre + "roll_s_upper": run.roll_s_upper[0],
+                           pre + "roll_s_nominal": run.roll_s_nominal[0],
+                           pre + "t_end": time_at(run.t, run.s[0], route_end)})
+        return arrays
+
     def raised_while_warning(self, tol: float = 1e-6) -> np.ndarray:
         """`(P, K)` True where the target speed rose by more than `tol` [m/s] during the
         interval after a WARNING or CRITICAL decision (its end sample included)."""
@@ -516,6 +555,29 @@ class Evaluation(eqx.Module):
         seg = np.concatenate([v.reshape(P, K, m), nxt[:, :, None]], axis=2)
         rise = np.max(np.diff(seg, axis=2), axis=2) > tol
         return rise & (run.level >= int(Level.WARNING))
+
+
+def time_at(t, s, s_end) -> float:
+    """The first time [s] at which the arc length `s` [m] reaches `s_end` [m] (the last time
+    if never)."""
+    hit = np.flatnonzero(np.asarray(s) >= s_end)
+    return float(np.asarray(t)[hit[0]] if hit.size else np.asarray(t)[-1])
+
+
+# the npz layout of `Evaluation.arrays` (and `jaxtruck warn --out`)
+WARN_LAYOUT = (
+    "Per plant p (P,) and along a run: without_t (T0,) [s] and with_t (T1,) [s]; "
+    "without_<name>, with_<name> (P, T) for roll_t, roll_s, roll_rate_s, vx (states), target "
+    "[m/s] and s_path [m] (with_ only); ratio_<indicator> (P, T1) the adapted plants' indicator "
+    "ratios; decisions: t_decision (K,), level (P, K) (0 none, 1 caution, 2 warning, 3 "
+    "critical), command (P, K) [m/s] the speed limit (v_free (P,): none), exceedance (P, K) the "
+    "predicted probability, worst (P, K) the worst predicted ratio; outcomes, prefixes "
+    "without_/with_: t_complete, peak (P, 4) ratios of the indicators, peak_roll_s [rad], "
+    "oscillations, lane_events, min_speed [m/s], failed; plant_values (P, k) of wrt; "
+    "table_names, table_without, table_with; check_names, check_passed; the nominal plant "
+    "(Fig 7), prefixes nominal_without_/nominal_with_: t, roll_s, vx, target, level, "
+    "roll_s_lower, roll_s_upper, roll_s_nominal (K, Tp) predicted at t_prediction (Tp,), t_end "
+    "[s] when it reached the route's end; active_indicators: those the supervisor acted on.")
 
 
 def evaluate(model: TractorSemitrailer, scenario: Scenario,

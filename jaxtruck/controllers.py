@@ -277,7 +277,7 @@ class PathFollower(AbstractController):
 
 class SpeedLimited(AbstractController):
     """A `PathFollower` whose target speed is capped by a speed limit that a supervisor
-    (`warning.adapt`) sets: target = min(profile(s), v_lim), with the limit v_lim a controller
+    (`adaptation.adapt`) sets: target = min(profile(s), v_lim), with the limit v_lim a controller
     state that moves towards the commanded `limit` [m/s] as a first-order lag of time constant
     `tau` [s], its rate clipped to `-decel_max` .. `accel_max` [m/s^2]:
 
@@ -306,7 +306,7 @@ class SpeedLimited(AbstractController):
 
 class Resumed(AbstractController):
     """`controller` started from the controller state `z0` instead of its `init` (to continue
-    a run from a given instant, e.g. at each re-planning step of `warning.adapt`)."""
+    a run from a given instant, e.g. at each re-planning step of `adaptation.adapt`)."""
 
     controller: AbstractController
     z0: jax.Array

@@ -392,6 +392,20 @@ class Prediction(eqx.Module):
         i = self.state_names.index(name)
         return self.upper[..., i] - self.lower[..., i]
 
+    def arrays(self, prefix: str = "", states: Sequence[str] | None = None) -> dict:
+        """Named NumPy arrays of the `jaxtruck predict` npz layout, every key with `prefix`
+        (e.g. `eps0.05_`): `values` `(N, P)`, `status` `(W, N)`, and per state of `states`
+        (default all) `<state>` `(W, N, T)`, `min_<state>`, `max_<state>` `(W, T)` and
+        `q_<state>` `(Q, W, T)`."""
+        out = {f"{prefix}values": self.values, f"{prefix}status": self.status}
+        for name in self.state_names if states is None else states:
+            i = self.state_names.index(name)
+            out[f"{prefix}{name}"] = self.x[..., i]
+            out[f"{prefix}min_{name}"] = self.lower[..., i]
+            out[f"{prefix}max_{name}"] = self.upper[..., i]
+            out[f"{prefix}q_{name}"] = self.q[..., i]
+        return out
+
 
 def _states(traj: Trajectory, params) -> jax.Array:
     return traj.x

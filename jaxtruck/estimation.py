@@ -1,5 +1,5 @@
 """The prediction-error method: fit parameters to recorded runs by gradient (the paper's
-parameter identification, section IV-C), with the uncertainty of the estimate.
+parameterisation, section II-B), with the uncertainty of the estimate.
 
 - `Experiment`: one recording (`io.Recording`) as arrays: times, inputs, the measured signals
   and their mask (NaN samples are masked out of the loss).

@@ -4,7 +4,7 @@ ranking of parameters.
 - `method="jacfwd"` (the default): `jax.jacfwd` through the whole Diffrax solve with
   `diffrax.ForwardMode()`, one pass batched over the parameters (the solve's tangents: what the
   solver computed, differentiated, including its step-size control).
-- `method="ode"`: the paper's method (its eq. 9, after Maly & Petzold 1996): the sensitivity
+- `method="ode"`: the paper's method (its eq. 12, after Maly & Petzold 1996): the sensitivity
   equations of the implicit residual F(y, y', p) = 0 of the composed system (`ClosedLoop`),
 
       dF/dy s_i + dF/dy' s_i' + dF/dp_i = 0,

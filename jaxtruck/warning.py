@@ -1,5 +1,5 @@
 """Early warning: rollover and lane-departure indicators of a trajectory, their risk over an
-ensemble of predictions, and warning levels (the paper's section V-C).
+ensemble of predictions, and warning levels (the paper's section V-B-1).
 
 **Indicators** (`severity`): each one a ratio to its limit, exceeded when it is above 1 (exactly
 at the limit is not an exceedance):
