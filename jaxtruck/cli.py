@@ -1,5 +1,5 @@
-"""Command line: `jaxtruck simulate`, `sensitivity`, `predict`, `warn`, `make-data`, `fit`,
-`bench` and `params`."""
+"""Command line: `jaxtruck paper`, `simulate`, `sensitivity`, `predict`, `warn`, `make-data`,
+`fit`, `bench` and `params`."""
 
 import argparse
 import sys
@@ -220,19 +220,6 @@ def _floats(text, what):
                          f"{text!r}") from None
 
 
-def prediction_arrays(pred, prefix: str, states) -> dict:
-    """The npz arrays of one `Prediction` (see `jaxtruck predict --help` for the layout)."""
-
-    out = {f"{prefix}values": pred.values, f"{prefix}status": pred.status}
-    for name in states:
-        i = pred.state_names.index(name)
-        out[f"{prefix}{name}"] = pred.x[..., i]
-        out[f"{prefix}min_{name}"] = pred.lower[..., i]
-        out[f"{prefix}max_{name}"] = pred.upper[..., i]
-        out[f"{prefix}q_{name}"] = pred.q[..., i]
-    return out
-
-
 def _cmd_predict(args):
 
     import jax
@@ -303,7 +290,7 @@ def _cmd_predict(args):
         if "nominal_x_s" not in arrays:
             for i, name in enumerate(names):
                 arrays[f"nominal_{name}"] = pred.nominal[..., i]
-        arrays.update(prediction_arrays(pred, eps_prefix(eps), states))
+        arrays.update(pred.arrays(eps_prefix(eps), states))
         roll = np.degrees(np.nanmax(np.abs(pred.state("roll_s")), axis=2))  # (W, N)
         failed = {STATUS[c]: int((pred.status == c).sum()) for c in np.unique(pred.status)
                   if c}
@@ -403,21 +390,6 @@ def _beyond(args, protocol, params, wrt, eps_list, timings, arrays):
               f"{deg(np.nanmax(mc.risk_samples[0, :100])):.3f}, worst case found "
               f"{deg(wc.risk[0]):.3f}")
     return out
-
-
-WARN_LAYOUT = (
-    "Per plant p (P,) and along a run: without_t (T0,) [s] and with_t (T1,) [s]; "
-    "without_<name>, with_<name> (P, T) for roll_t, roll_s, roll_rate_s, vx (states), target "
-    "[m/s] and s_path [m] (with_ only); ratio_<indicator> (P, T1) the adapted plants' indicator "
-    "ratios; decisions: t_decision (K,), level (P, K) (0 none, 1 caution, 2 warning, 3 "
-    "critical), command (P, K) [m/s] the speed limit (v_free (P,): none), exceedance (P, K) the "
-    "predicted probability, worst (P, K) the worst predicted ratio; outcomes, prefixes "
-    "without_/with_: t_complete, peak (P, 4) ratios of the indicators, peak_roll_s [rad], "
-    "oscillations, lane_events, min_speed [m/s], failed; plant_values (P, k) of wrt; "
-    "table_names, table_without, table_with; check_names, check_passed; the nominal plant "
-    "(Fig 7), prefixes nominal_without_/nominal_with_: t, roll_s, vx, target, level, "
-    "roll_s_lower, roll_s_upper, roll_s_nominal (K, Tp) predicted at t_prediction (Tp,), t_end "
-    "[s] when it reached the route's end; active_indicators: those the supervisor acted on.")
 
 
 def _cmd_make_data(args):
@@ -557,26 +529,18 @@ def _cmd_fit(args):
     return 0
 
 
-def _time_at(t, s, s_end):
-    """The first time [s] at which the arc length `s` reaches `s_end` (the last time if never)."""
-    import numpy as np
-
-    hit = np.flatnonzero(np.asarray(s) >= s_end)
-    return float(np.asarray(t)[hit[0]] if hit.size else np.asarray(t)[-1])
-
-
 def _cmd_warn(args):
     import math
 
     import jax
     import numpy as np
 
-    from .adaptation import SpeedAdaptation, evaluate
+    from .adaptation import WARN_LAYOUT, SpeedAdaptation, evaluate
     from .distributions import Uniform
     from .io import params_to_toml, save_npz
     from .model import TractorSemitrailer
     from .scenarios import get_scenario
-    from .warning import INDICATORS, LANE_DEPARTURE, ROLLOVER, Level, Limits
+    from .warning import LANE_DEPARTURE, ROLLOVER, Level, Limits
 
     params = _params(args)
     scenario = get_scenario(args.scenario)
@@ -633,37 +597,7 @@ def _cmd_warn(args):
               f"{lvl.message}")
     print(f"timings [s]: {timings}")
 
-    arrays = {"t_decision": ev.run.t_decision, "t_prediction": ev.run.t_prediction,
-              "plant_values": ev.values, "wrt": np.array(wrt), "indicators": np.array(INDICATORS),
-              "level": ev.run.level, "command": ev.run.command, "v_free": ev.run.v_free,
-              "exceedance": ev.run.risk.exceedance, "worst": ev.run.risk.worst_selected,
-              "without_t": ev.baseline_t, "with_t": ev.run.t,
-              "table_names": np.array([r[0] for r in rows]),
-              "table_without": np.array([r[1] for r in rows]),
-              "table_with": np.array([r[2] for r in rows]),
-              "check_names": np.array(list(checks)),
-              "check_passed": np.array(list(checks.values())),
-              "active_indicators": np.array(indicators)}
-    base_x = {"roll_s": ev.baseline_roll_s, "vx": ev.baseline_vx}
-    for name in ("roll_t", "roll_s", "roll_rate_s", "vx"):
-        arrays[f"with_{name}"] = ev.run.state(name)
-        if name in base_x:
-            arrays[f"without_{name}"] = base_x[name]
-    arrays["with_target"], arrays["with_s_path"] = ev.run.target, ev.run.s
-    for i, name in enumerate(INDICATORS):
-        arrays[f"ratio_{name}"] = ev.run.ratio[..., i]
-    for prefix, o in (("without_", ev.baseline), ("with_", ev.adapted)):
-        for field in ("t_complete", "peak", "peak_roll_s", "oscillations", "lane_events",
-                      "min_speed", "failed"):
-            arrays[prefix + field] = getattr(o, field)
-    for flag, run in nominal_runs.items():
-        pre = f"nominal_{flag}_"
-        arrays.update({pre + "t": run.t, pre + "roll_s": run.state("roll_s")[0],
-                       pre + "vx": run.state("vx")[0], pre + "target": run.target[0],
-                       pre + "level": run.level[0], pre + "roll_s_lower": run.roll_s_lower[0],
-                       pre + "roll_s_upper": run.roll_s_upper[0],
-                       pre + "roll_s_nominal": run.roll_s_nominal[0],
-                       pre + "t_end": _time_at(run.t, run.s[0], scenario.route_end)})
+    arrays = ev.arrays(scenario.route_end)
     meta = {"scenario": scenario.name, "eps": args.eps, "wrt": list(wrt), "plants": args.plants,
             "samples": args.samples, "seed": args.seed, "roll_limit_deg": args.roll_limit,
             "ltr_limit": args.ltr_limit, "indicators": list(indicators),
@@ -699,6 +633,224 @@ def _cmd_warn(args):
                           f"plants")}
         _save_figures(args.plot, figs)
     return 0
+
+
+def _paper_figures(study, params) -> dict:
+    """The figures of one `paper.Study`, by file name (without suffix)."""
+    import math
+
+    import numpy as np
+
+    from . import plotting as pl
+
+    a = study.arrays
+    if study.name == "sensitivity":
+        figs = {"fig2_planar_C_alpha": pl.plot_sensitivity_planar(
+                    a, title="Fig 2: planar sensitivities to C_alpha,s (ramp steer, 50 km/h)"),
+                "fig3_angles_inertia": pl.plot_sensitivity_angles(
+                    a, title="Fig 3: roll and yaw sensitivities to I_xx,s and I_zz,s"),
+                "fig4_angles_mass_height": pl.plot_sensitivity_angles(
+                    a, ("trailer.m", "trailer.h"),
+                    title="Fig 4: roll and yaw sensitivities to m_s and h_s"),
+                "sweep_x_t_over_y_t": pl.plot_sweep(
+                    a["sweep_speeds_kmh"], a["sweep_steer_deg"], a["sweep_ratio_x_t_y_t"],
+                    a["sweep_lift_off"])}
+        if "rank_wrt" in a:
+            wrt, sig = [str(v) for v in a["rank_wrt"]], [str(v) for v in a["rank_signals"]]
+            peak = np.asarray(a["rank_peak"])
+            rel = peak / np.where(peak.max(axis=0) > 0, peak.max(axis=0), 1.0)
+            order = np.argsort(-rel.max(axis=1))[:25]
+            figs["importance_ramp_steer"] = pl.plot_importance(
+                [wrt[i] for i in order], sig, rel[order], title="importance on ramp-steer")
+        if "cl_t" in a:
+            sub = {"t": a["cl_t"], **{k[3:]: v for k, v in a.items() if k.startswith("cl_")}}
+            figs["ic_open_closed_sensitivities"] = pl.plot_open_closed(
+                sub, [str(w) for w in a["cl_wrt"]],
+                title="increasing-curve: open (dashed) against closed loop (solid)")
+        return figs
+    if study.name.startswith("prediction_"):
+        scenario = study.name.split("_", 1)[1]
+        tag = {"increasing-curve": "fig5_ic", "overtake": "fig6_ot"}[scenario]
+        figs = {f"{tag}_predictions": pl.plot_prediction(
+            a, title=f"{'Fig 5' if tag == 'fig5_ic' else 'Fig 6'}: {scenario}, "
+                     f"disturbance-model predictions", zoom=scenario == "increasing-curve")}
+        if "beyond_window" in a:
+            eps = study.measured["beyond"]["eps"]
+            figs[f"{scenario}_propagation"] = pl.plot_propagation(
+                {**a, "eps": np.array([eps])},
+                title=f"{scenario}, window at {float(a['beyond_t0']):g} s: sampling vs "
+                      f"propagation vs worst case")
+        return figs
+    if study.name == "adaptation":
+        lim = math.radians(4.0)
+        return {"fig7_ic_speed_adaptation": pl.plot_adaptation_roll(
+                    a, roll_limit=lim, title="Fig 7: increasing-curve, trailer roll with the "
+                                             "disturbance models' speed adaptation"),
+                "ic_adaptation_summary": pl.plot_adaptation_summary(
+                    a, roll_limit=lim, title=f"increasing-curve, eps 15 %: "
+                                             f"{study.measured['plants']} unknown plants")}
+    if study.name == "estimation":
+        m = study.measured
+        return {f"fit_{run}": pl.plot_fit(
+                    a[f"{run}_t"], a[f"{run}_measured"], a[f"{run}_start"], a[f"{run}_fitted"],
+                    [str(v) for v in a[f"{run}_signals"]],
+                    title=f"estimation: {run} "
+                          f"({'held out' if run in m['held_out'] else 'training'})")
+                for run in m["train"] + m["held_out"]}
+    raise ValueError(study.name)
+
+
+def _cmd_paper(args):
+    """Run the paper's studies, draw its figures, write the report; everything is written into
+    a staging folder inside --out and moved into place at the end (a run stopped midway leaves
+    no file of its own behind)."""
+    import multiprocessing
+    import os
+    import platform
+    import shutil
+    import signal
+    import tempfile
+    from dataclasses import asdict
+    from pathlib import Path
+
+    import jax
+    import matplotlib.pyplot as plt
+
+    from . import paper, report
+    from .io import _atomic, save_figure, save_npz
+
+    params = _params(args)
+    sizes = paper.QUICK if args.quick else paper.FULL
+    stages = paper.STAGES if args.stages == "all" else tuple(
+        s.strip() for s in args.stages.split(",") if s.strip())
+    if args.jobs < 1:
+        print(f"jaxtruck: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
+        return 2
+    unknown = [s for s in stages if s not in paper.STAGES]
+    if unknown or not stages:
+        print(f"jaxtruck: error: unknown --stages {unknown}; known: {', '.join(paper.STAGES)}",
+              file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for stale in out.glob(".paper-partial-*"):  # left by a run that was killed
+            shutil.rmtree(stale, ignore_errors=True)
+        staging = Path(tempfile.mkdtemp(prefix=".paper-partial-", dir=out))
+    except OSError as e:
+        print(f"jaxtruck: error: cannot write into --out {out}: {e.strerror or e}; choose a "
+              f"folder you can write to", file=sys.stderr)
+        return 2
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    measured, timings, written, pool = {}, {}, [], None
+    t_all = time.perf_counter()
+    try:
+        print(f"jaxtruck paper ({sizes.name} size) on {jax.device_count()} device(s), "
+              f"{args.jobs} process(es): {len(stages)} stages into {out}/", flush=True)
+        # the stages run in worker processes, so that one compiles (single-threaded XLA
+        # work) while another computes; the figures are drawn here as each stage finishes
+        ctx = multiprocessing.get_context("spawn")
+        pool = ctx.Pool(min(args.jobs, len(stages)))
+        toml = _params_toml(params)
+        order = sorted(stages, key=paper.STAGES_BY_COST.index)  # the longest first
+        pending = {name: pool.apply_async(_paper_stage, (name, toml, args.quick))
+                   for name in order}
+        done = 0
+        while pending:
+            finished = [n for n, r in pending.items() if r.ready()]
+            if not finished:
+                time.sleep(0.2)
+                continue
+            for name in finished:
+                study = pending.pop(name).get()
+                t0 = time.perf_counter()
+                figs = _paper_figures(study, params)
+                for fname, fig in figs.items():
+                    for suffix in ("png", "pdf"):
+                        save_figure(fig, staging / f"{fname}.{suffix}")
+                    plt.close(fig)
+                save_npz(staging / f"{study.name}.npz", study.arrays,
+                         {"study": study.name, "sizes": asdict(sizes),
+                          "measured": study.measured})
+                written += ([f"{f}.{s}" for f in figs for s in ("png", "pdf")]
+                            + [f"{study.name}.npz"])
+                measured[study.name] = study.measured
+                timings[name] = study.seconds
+                done += 1
+                bar = "#" * done + "." * (len(stages) - done)
+                print(f"[{bar}] {done}/{len(stages)} {name}: {study.seconds:.1f} s, figures "
+                      f"{time.perf_counter() - t0:.1f} s ({', '.join(figs)})", flush=True)
+        pool.close()
+        timings["total"] = time.perf_counter() - t_all
+        measured = {n: measured[n] for n in stages}  # the paper's order
+        timings = {**{n: timings[n] for n in stages}, "total": timings["total"]}
+        meta = {"size": sizes.name, "sizes": asdict(sizes), "stages": list(stages),
+                "figures": sorted({w.rsplit(".", 1)[0] for w in written
+                                   if w.endswith(".png")}),
+                "timings_s": timings, "versions": _versions(),
+                "devices": [str(d) for d in jax.devices()],
+                "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores",
+                "params_toml": _params_toml(params)}
+        meta["files"] = written
+        previous_files = _previous_files(out / "report.json")
+        for fname, text in (("report.md", report.render_markdown(measured, meta)),
+                            ("report.json", report.render_json(measured, meta))):
+            _atomic(staging / fname, lambda fh, text=text: fh.write(text.encode()))
+        written += ["report.md", "report.json"]
+        for fname in written:  # each file atomically into place, the report last
+            os.replace(staging / fname, out / fname)
+        for fname in previous_files - set(written):  # the folder holds one run's files
+            (out / fname).unlink(missing_ok=True)
+        rows = report.verdicts(measured)
+        for r in rows:
+            print(f"  {r['verdict']:>10}  {r['id']}: {r['jaxtruck']}")
+        print(f"wrote {len(written)} files to {out}/ (report.md, report.json) in "
+              f"{timings['total']:.1f} s")
+        return 0
+    except KeyboardInterrupt:
+        print("jaxtruck: interrupted: nothing of this run was written", file=sys.stderr)
+        return 130
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        signal.signal(signal.SIGTERM, previous)
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _paper_stage(name: str, params_toml: str, quick: bool):
+    """One stage of `jaxtruck paper`, in a worker process (float64, the parameters as TOML)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from . import paper
+    from .io import params_from_toml
+
+    return paper.run_stage(name, params_from_toml(params_toml), paper.QUICK if quick
+                           else paper.FULL)
+
+
+def _previous_files(report_json) -> set:
+    """The files an earlier `jaxtruck paper` run listed in its report.json (plain names only:
+    nothing outside the folder, nothing it did not write)."""
+    import json
+
+    try:
+        files = json.loads(report_json.read_text())["meta"]["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return set()
+    return {f for f in files if isinstance(f, str) and "/" not in f and "\\" not in f
+            and not f.startswith(".")}
+
+
+def _params_toml(params):
+    from .io import params_to_toml
+
+    return params_to_toml(params)
 
 
 def _find_suite():
@@ -748,13 +900,19 @@ def _host_devices(argv):
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
 
 
+def _warn_layout():
+    from .adaptation import WARN_LAYOUT
+
+    return WARN_LAYOUT
+
+
 def main(argv=None) -> int:
     import jax
 
     # float64 is the reference; it must be in force before any array of the package is made
     argv = sys.argv[1:] if argv is None else list(argv)
     jax.config.update("jax_enable_x64", "--float32" not in argv)
-    if argv[:1] in (["predict"], ["warn"]):
+    if argv[:1] in (["predict"], ["warn"], ["paper"]):
         _host_devices(argv)
     if argv[:1] == ["bench"]:  # all further arguments are the suite's (argparse would eat them)
         return _bench(argv[1:])
@@ -854,7 +1012,7 @@ def main(argv=None) -> int:
                     "plant through the scenario without and with the ensemble-based speed "
                     "adaptation (a decision every --interval s from closed-loop predictions "
                     "over --horizon s) and print the comparison and the checks. npz layout: "
-                    + WARN_LAYOUT)
+                    + _warn_layout())
     wa.add_argument("--scenario", default="increasing-curve", choices=["increasing-curve",
                                                                       "overtake"])
     add_params(wa)
@@ -929,6 +1087,31 @@ def main(argv=None) -> int:
     ft.add_argument("--plot", metavar="DIR", help="measured vs start vs fitted, per run")
     add_solver(ft, 1e-6, 1e-8)
     ft.set_defaults(func=_cmd_fit)
+
+    pa = sub.add_parser(
+        "paper", help="reproduce the paper: every figure and a report of its claims",
+        description="Run the paper's studies on the built-in defaults: the sensitivity study "
+                    "(Figs 2-4), the closed-loop predictions on IC and OT for eps = 5/10/15 % "
+                    "(Figs 5-6), the speed adaptation (Fig 7) and a parameter-estimation "
+                    "example; write every figure as PNG and PDF, each study's arrays as npz, "
+                    "and report.md / report.json: every claim of the paper's text beside "
+                    "jaxtruck's number and a verdict computed from the run. Files appear only "
+                    "when the run completes (each replaced atomically).")
+    add_params(pa)
+    pa.add_argument("--quick", action="store_true",
+                    help="small sample counts (20 models per eps, 4 plants, one training run): "
+                         "a few minutes on 2 cores; default: the paper's sizes")
+    pa.add_argument("--out", default="paper", metavar="DIR", help="output folder (default "
+                                                                   "./paper)")
+    pa.add_argument("--stages", default="all",
+                    help="comma-separated subset of: sensitivity, prediction_increasing-curve, "
+                         "prediction_overtake, adaptation, estimation (default all)")
+    pa.add_argument("--devices", type=int, default=None,
+                    help="CPU host devices of each worker (default: one per core)")
+    pa.add_argument("--jobs", type=int, default=2,
+                    help="worker processes running stages side by side (default 2: one "
+                         "compiles while another computes)")
+    pa.set_defaults(func=_cmd_paper)
 
     bn = sub.add_parser(
         "bench", help="the benchmark suite against SciPy and CasADi baselines (source checkout)",

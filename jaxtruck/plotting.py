@@ -238,7 +238,7 @@ def plot_sweep(speeds_kmh, steer_deg, ratio, lift_off, title: str = ""):
 
 
 # ------------------------------------------------------------------ uncertainty figures
-# They take the named arrays of a `jaxtruck predict` npz (`cli.prediction_arrays`): `t0` (W,),
+# They take the named arrays of a `jaxtruck predict` npz (`ensemble.Prediction.arrays`): `t0` (W,),
 # `t` (T,), `eps` (E,), `nominal_<state>` (W, T), and per eps (key prefix `eps<eps>_`, e.g.
 # `eps0.05_`) `<state>` (W, N, T) the samples, `min_<state>` / `max_<state>` (W, T).
 _EPS_COLORS = ("C0", "C1", "C3", "C2", "C4")
@@ -319,7 +319,7 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
     panel per eps: the histogram of the Monte Carlo risk, each method's mean +- one standard
     deviation, the worst of the first 100 samples and the worst case found. Takes the `beyond_*`
     arrays of `jaxtruck predict --beyond`: per eps prefix `mc_risk` (N,), `lin_mean`,
-    `lin_std`, `ut_mean`, `ut_std`, `worst_risk` (scalars)."""
+    `lin_std`, `ut_mean`, `ut_std`, and, where searched, `worst_risk` (scalars)."""
     eps = np.atleast_1d(arrays["eps"])
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(1, len(eps), figsize=(4.2 * len(eps), 3.6),
@@ -342,8 +342,9 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
                            label=f"{name}: {float(m):.2f} +- {float(s):.2f}")
             a.axvline(worst100, color="C2", ls="--", lw=1,
                       label=f"worst of the first {min(100, len(raw))} samples {worst100:.2f}")
-            wr = float(arrays[p + "worst_risk"]) * unit_scale
-            a.axvline(wr, color="C3", lw=1.2, label=f"worst case found {wr:.2f}")
+            if p + "worst_risk" in arrays:  # (the worst-case search is optional)
+                wr = float(arrays[p + "worst_risk"]) * unit_scale
+                a.axvline(wr, color="C3", lw=1.2, label=f"worst case found {wr:.2f}")
             a.set(xlabel=f"{risk_label} [{unit}]", ylabel="density",
                   title=f"eps = {100 * e:g} %")
             a.legend(loc="center right", fontsize=6)
@@ -353,7 +354,7 @@ def plot_propagation(arrays, title: str = "", risk_label: str = "peak trailer ro
 
 
 # ------------------------------------------------------------------ warning and adaptation
-# They take the named arrays of a `jaxtruck warn` npz (`cli.WARN_LAYOUT`).
+# They take the named arrays of a `jaxtruck warn` npz (`adaptation.Evaluation.arrays`).
 _LEVEL_COLORS = ("none", "0.85", "C1", "C3")  # NONE, CAUTION, WARNING, CRITICAL
 
 

@@ -35,6 +35,10 @@ ALLOWED = {
                    "simulate", "state"},
     # a learned residual of the hybrid model: features of the state
     "residual": {"state", "tyres"},
+    # the paper's studies, on the library's public pieces; its claims and report: no imports
+    "paper": {"adaptation", "distributions", "ensemble", "estimation", "model", "params",
+              "propagation", "scenarios", "sensitivity", "warning"},
+    "report": set(),
     "plotting": set(),
     "solvers": set(),
 }

@@ -1,0 +1,360 @@
+"""The paper's claims beside what jaxtruck measured, and the report (`report.md`, `report.json`)
+of `jaxtruck paper`.
+
+The paper's figure files are not available, so its text is what is compared: every
+quantitative and qualitative statement of sections II-B and V, each as a `Claim` with the
+paper's words, how jaxtruck measures it and a verdict function over the studies' `measured`
+dicts (`paper.Study.measured`, keyed by study name). Verdicts are computed from the run:
+`reproduced`, `differs` (with the numbers), or `not run` (its study was not part of this
+run). Thresholds that turn a qualitative word into a number ("well above", "several",
+"approx 0.5 m") are stated in `how`.
+"""
+
+import dataclasses
+import json
+from collections.abc import Callable
+
+
+REPRODUCED, DIFFERS, NOT_RUN = "reproduced", "differs", "not run"
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """`id`, `where` (section / figure of the paper), `text` (the paper's words), `how` (what
+    jaxtruck measures and the threshold), `study` (the study it needs), `judge(measured) ->
+    (verdict_ok: bool, ours: str)` with `measured` that study's dict."""
+
+    id: str
+    where: str
+    text: str
+    how: str
+    study: str
+    judge: Callable[[dict], tuple[bool, str]]
+
+
+def _g(v, digits=3) -> str:
+    return "n/a" if v is None else f"{v:.{digits}g}"
+
+
+def _pem(m):
+    clean = [v for run in m["fit_held_out_noise_free"].values() for v in run.values()]
+    noisy = [v for run in m["fit_held_out"].values() for v in run.values()]
+    ok = min(clean) >= 95.0
+    return ok, (f"held-out runs {', '.join(m['held_out'])} (trained on "
+                f"{', '.join(m['train'])}): fit against the noise-free truth "
+                f"{min(clean):.1f}-{max(clean):.1f} %, against the noisy recording "
+                f"{min(noisy):.1f}-{max(noisy):.1f} %")
+
+
+def _growth(m):
+    g = m["planar_growth_late_over_early"]
+    return all(v > 1 for v in g.values()), (
+        "peak |p dx/dp| over 2.5-5 s / over 0-2.5 s: "
+        + ", ".join(f"{k} {v:.3g}" for k, v in g.items()))
+
+
+def _xt_yt(m):
+    r = m["peak_x_t_over_y_t_C_alpha"]
+    return r > 1, f"peak |p dx_t/dC| / peak |p dy_t/dC| = {r:.3g} at 50 km/h, 8 deg"
+
+
+def _sweep(m):
+    s = m["sweep"]
+    below = s["points_y_t_more_sensitive"]
+    lo_v, hi_v = s["mean_speed_kmh_y_t_more"], s["mean_speed_kmh_x_t_more"]
+    lo_d, hi_d = s["mean_steer_deg_y_t_more"], s["mean_steer_deg_x_t_more"]
+    ok = bool(below) and hi_v is not None and lo_v < hi_v and lo_d > hi_d
+    trend = ""
+    if "steer_deg" in s and 8.0 in s["steer_deg"]:
+        j = s["steer_deg"].index(8.0)
+        trend = ("; the ratio at 8 deg over " + "/".join(f"{v:g}" for v in s["speeds_kmh"])
+                 + " km/h: " + "/".join(_g(row[j], 2) for row in s["ratio_x_t_over_y_t"])
+                 + " (nan: a wheel lifted off)")
+    return ok, (f"y_t more sensitive at {len(below)} of the grid's points (without lift-off); "
+                f"mean speed there {_g(lo_v)} km/h against {_g(hi_v)} km/h where x_t is, mean "
+                f"final steering {_g(lo_d)} deg against {_g(hi_d)} deg{trend}")
+
+
+def _izz(m):
+    r, c = m["roll_s_Izz_over_Ixx"], m["roll_s_Izz_corr_with_roll"]
+    return r >= 0.1, (f"peak roll sensitivity to I_zz,s {r:.3g}x that to I_xx,s; correlation "
+                      f"of |p d roll_s/dI_zz| with |roll_s| over the run {c:.2f}")
+
+
+def _period(m):
+    ext, period = m["roll_s_Ixx_extrema_s"], m["roll_s_Ixx_period_s"]
+    return len(ext) >= 4, (f"{len(ext)} extrema of p d roll_s/dI_xx,s in 5 s, period "
+                           f"{_g(period)} s")
+
+
+def _mh(m):
+    peaks = m["peak"]["roll_s"]
+    top = sorted(peaks, key=peaks.get, reverse=True)[:2]
+    yaw = m["peak"]["yaw_s"]
+    return set(top) == {"trailer.m", "trailer.h"}, (
+        "largest peak roll_s sensitivities: " + ", ".join(
+            f"{p} {peaks[p]:.3g} deg" for p in sorted(peaks, key=peaks.get, reverse=True)[:3])
+        + "; yaw_s: m " + f"{yaw['trailer.m']:.3g} deg, h {yaw['trailer.h']:.3g} deg")
+
+
+def _others(m):
+    if "ranking" not in m:
+        return None, "the ranking of every parameter runs at the full size only"
+    paper = {"trailer.m", "trailer.h", "trailer.Ixx", "trailer.Izz", "axles.trailer.C_alpha",
+             "axles.trailer.sigma"}
+    lines, ok = [], True
+    for sig in ("y_s", "roll_s"):
+        trailer = [n for n in m["ranking"][sig] if n.startswith(("trailer.", "axles.trailer."))]
+        first = trailer[0] if trailer else None
+        ok &= first in paper
+        lines.append(f"{sig}: most influential trailer parameter {first}; top 3 overall "
+                     + ", ".join(m["ranking"][sig][:3]))
+    return ok, "; ".join(lines)
+
+
+def _displacement(m):
+    d = m["eps"]["0.15"]["max_lateral_displacement_m"]
+    each = ", ".join(f"eps {100 * float(e):g} % {v['max_lateral_displacement_m']:.2f} m "
+                     f"({v['max_displacement_m']:.2f} m in distance)"
+                     for e, v in m["eps"].items())
+    return 0.25 <= d <= 1.0, ("worst lateral offset of the trailer CoG from the nominal "
+                              f"prediction: {each}")
+
+
+def _roll(m):
+    e = m["eps"]["0.15"]
+    ok = e["peak_roll_deg"] >= 1.25 * 4.0 and e["samples_over_limit"] >= 1
+    return ok, (f"peak predicted trailer roll {e['peak_roll_deg']:.2f} deg at eps 15 % "
+                f"({e['samples_over_limit']}/{m['samples']} samples over 4 deg), "
+                f"{m['eps']['0.1']['peak_roll_deg']:.2f} at 10 %, "
+                f"{m['eps']['0.05']['peak_roll_deg']:.2f} at 5 %, nominal "
+                f"{m['nominal_peak_roll_deg']:.2f} deg")
+
+
+def _osc(m):
+    e = m["eps"]["0.15"]
+    return e["samples_oscillating"] >= 2, (
+        f"{e['samples_oscillating']}/{m['samples']} samples at eps 15 % with a roll-rate "
+        f"cycle above 0.02 rad/s in a window ({m['eps']['0.1']['samples_oscillating']} at 10 %, "
+        f"{m['eps']['0.05']['samples_oscillating']} at 5 %; the nominal model in "
+        f"{m['nominal_oscillating_windows']} windows)")
+
+
+def _minor(m):
+    over = {e: v["samples_over_limit"] for e, v in m["eps"].items()}
+    first = min((float(e) for e, n in over.items() if n), default=None)
+    return first is not None and first <= 0.10, (
+        "samples over 4 deg at 45 km/h: "
+        + ", ".join(f"eps {100 * float(e):g} % {n}/{m['samples']}" for e, n in over.items()))
+
+
+def _ot_spread(m):
+    ic, ot = m["prediction_increasing-curve"], m["prediction_overtake"]
+    a, b = (x["eps"]["0.15"]["max_lateral_displacement_m"] for x in (ic, ot))
+    return b < a, f"worst lateral offset at eps 15 %: OT {b:.2f} m, IC {a:.2f} m"
+
+
+def _fig7(m):
+    w, wo = m["with"], m["without"]
+    ok = w["envelope_oscillations"] == 0 and w["predicted_peak_roll_deg"] <= 4.0
+    return ok, (f"nominal plant's predictions (eps 15 %): oscillating envelope windows "
+                f"{wo['envelope_oscillations']} without, {w['envelope_oscillations']} with "
+                f"adaptation; predicted peak roll {wo['predicted_peak_roll_deg']:.2f} -> "
+                f"{w['predicted_peak_roll_deg']:.2f} deg; plant's peak "
+                f"{wo['plant_peak_roll_deg']:.2f} -> {w['plant_peak_roll_deg']:.2f} deg; route "
+                f"end at {wo['t_end_s']:.1f} s -> {w['t_end_s']:.1f} s")
+
+
+CLAIMS = (
+    Claim("pem-accuracy", "II-B", "Using the PEM, the cornering stiffnesses, friction "
+          "coefficients, and coefficients governing the suspension dynamics were determined, "
+          "yielding satisfactory results with over 95 % prediction accuracy across several "
+          "scenarios.",
+          "eight parameters fitted by Levenberg-Marquardt to synthetic recordings with noise; "
+          "reproduced if every output of every held-out run fits >= 95 % (MATLAB compare's "
+          "fit) against the noise-free truth", "estimation", _pem),
+    Claim("sens-growth", "V-A, Fig 2", "Unsurprisingly, as the steering angle increases, the "
+          "sensitivities increase as well.",
+          "the peak |p dx/dp| (C_alpha,s) of x_t, y_t, x_s, y_s over the second half of the "
+          "ramp against the first: reproduced if every ratio > 1", "sensitivity", _growth),
+    Claim("x-over-y", "V-A, Fig 2", "the tractor longitudinal position x_t is seemingly more "
+          "sensitive than its respective lateral position y_t.",
+          "peak |p dx_t/dC_alpha,s| / peak |p dy_t/dC_alpha,s| on the ramp steer (50 km/h, "
+          "0 -> 8 deg, 5 s): reproduced if > 1", "sensitivity", _xt_yt),
+    Claim("x-over-y-speed", "V-A", "This behavior showed strong correlation with the vehicle "
+          "speed; for lower speeds and greater steering angles, the opposite behavior was "
+          "recorded.",
+          "the same ratio over 20-70 km/h and 2-12 deg final steering: reproduced if some "
+          "points have y_t more sensitive and they lie at lower mean speed and larger mean "
+          "steering than the others", "sensitivity", _sweep),
+    Claim("izz-cross", "V-A, Fig 3", "there is an expected cross-correlation when the vehicle "
+          "starts rolling or pitching. This phenomenon is clearly visible when studying the "
+          "sensitivity toward I_zz,s. As the front wheel steering angle increases, the vehicle "
+          "will develop a larger roll angle, affecting the sensitivity trajectory.",
+          "the peak roll sensitivity to I_zz,s (a yaw inertia) at least 10 % of that to "
+          "I_xx,s (the roll inertia); its correlation with the roll angle reported",
+          "sensitivity", _izz),
+    Claim("roll-periodic", "V-A, Fig 3", "The periodicity in the roll angle is explained by "
+          "the dynamics of the suspension system.",
+          "the roll sensitivity to I_xx,s has at least 4 extrema in the 5 s (two periods)",
+          "sensitivity", _period),
+    Claim("m-h-impact", "V-A, Fig 4", "both of these parameters [m_s, h_s] have significant "
+          "impact on the sensitivity trajectories. The trajectories with respect to h_s "
+          "precisely illustrate the vulnerability toward minor changes in the trailer "
+          "dimensions and their impact on the roll angle.",
+          "m_s and h_s have the two largest peak roll_s sensitivities of the six", "sensitivity",
+          _mh),
+    Claim("others-less", "V-A", "Additional parameters were investigated but found to have "
+          "less impact on the system and were therefore omitted.",
+          "every parameter ranked (jacfwd in all directions): reproduced if, for y_s and "
+          "roll_s, the most influential trailer parameter is one of the paper's six",
+          "sensitivity", _others),
+    Claim("ic-displacement", "V-B, Fig 5", "the worst-case illustrates a displacement error of "
+          "approx +-0.5 m.",
+          "the largest lateral offset (across the direction of travel) of a sample's trailer "
+          "CoG from the nominal prediction over every window at eps 15 %: reproduced within "
+          "a factor 2 (0.25-1 m)",
+          "prediction_increasing-curve", _displacement),
+    Claim("ic-roll", "V-B, Fig 5", "The roll angle of the trailer, however, reaches hazardous "
+          "magnitudes; well above the rollover threshold (approx 4 deg)",
+          "peak predicted |roll_s| at eps 15 % at least 5 deg (25 % above 4 deg) and a sample "
+          "over 4 deg", "prediction_increasing-curve", _roll),
+    Claim("ic-oscillation", "V-B, Fig 5", "and for several unfortunate combinations also "
+          "significant oscillations.",
+          "at least 2 samples at eps 15 % with a full roll-rate cycle above 0.02 rad/s in a "
+          "window", "prediction_increasing-curve", _osc),
+    Claim("ic-minor", "V-B", "Even at modest speeds, the vehicle can enter critical operating "
+          "regions for minor perturbations in the parameter values.",
+          "a sample over 4 deg at eps 10 % or less (a 10 % error in mass or CoG height is a "
+          "minor one)", "prediction_increasing-curve",
+          _minor),
+    Claim("ot-spread", "V-B, Fig 6", "Despite reaching seemingly high speeds, the position of "
+          "the trailer is not as affected by perturbations in this case compared to the IC "
+          "scenario.",
+          "worst lateral offset at eps 15 % on OT below IC's", "predictions", _ot_spread),
+    Claim("fig7", "V-B-1, Fig 7", "Interestingly, all of the oscillations seen in Fig 5 can "
+          "be eliminated, and the angle kept within moderate bounds.",
+          "the nominal plant with speed adaptation: no predicted envelope (min / max over the "
+          "models) with a full cycle of its rate above 0.02 rad/s, and the predicted peak roll "
+          "within 4 deg", "adaptation", _fig7),
+)
+
+
+def verdicts(measured: dict) -> list[dict]:
+    """Every claim judged on `measured` ({study name: Study.measured}); the claim `ot-spread`
+    reads both prediction studies."""
+    out = []
+    for c in CLAIMS:
+        if c.study == "predictions":
+            need = ("prediction_increasing-curve", "prediction_overtake")
+            m = {k: measured[k] for k in need} if all(k in measured for k in need) else None
+        else:
+            m = measured.get(c.study)
+        if m is None:
+            ok, ours = None, "its study was not part of this run"
+        else:
+            ok, ours = c.judge(m)
+        verdict = NOT_RUN if ok is None else (REPRODUCED if ok else DIFFERS)
+        out.append({"id": c.id, "where": c.where, "paper": c.text, "how": c.how,
+                    "jaxtruck": ours, "verdict": verdict})
+    return out
+
+
+def _beyond_lines(measured: dict) -> list[str]:
+    lines = []
+    sens = measured.get("sensitivity", {})
+    if "closed_loop" in sens:
+        cl = sens["closed_loop"]
+        lines.append("- **Closed-loop sensitivities** (IC, pure pursuit and PI reacting, "
+                     "against the inputs replayed): peak |p d lateral_s/dp| "
+                     + ", ".join(f"{p.split('.')[-1]} {v['open']:.3g} -> {v['closed']:.3g} m"
+                                 for p, v in cl["lateral_s"].items()) + ".")
+    ic = measured.get("prediction_increasing-curve", {})
+    if "beyond" in ic:
+        b = ic["beyond"]
+        mc, lin, ut = b["monte_carlo"], b["linearised"], b["unscented"]
+        s = b["seconds"]
+        lines.append(
+            f"- **Cheap propagation and worst case** (IC, window at {b['window_t0_s']:g} s, eps "
+            f"{100 * b['eps']:g} %, {b['risk']}): Monte Carlo ({b['mc_samples']} samples, "
+            f"{s['monte_carlo']:.1f} s) {mc['mean']:.3f} +- {mc['std']:.3f}; linearised "
+            f"({s['linearised']:.1f} s) {lin['mean']:.3f} +- {lin['std']:.3f}; sigma points "
+            f"({s['unscented']:.1f} s) {ut['mean']:.3f} +- {ut['std']:.3f}; "
+            + (f"worst case found by gradient ascent over the box {b['worst_case']:.3f} "
+               f"({s['worst_case']:.1f} s) against {b['worst_of_100_samples']:.3f} for the "
+               f"worst of the first 100 samples and {mc['max']:.3f} for the worst of all."
+               if b.get("worst_case") is not None else
+               f"the worst sample {mc['max']:.3f} (the gradient worst-case search runs at the "
+               f"full size)."))
+    ad = measured.get("adaptation")
+    if ad:
+        t = ad["table"]
+        row = "plants exceeding the roll limit [%]"
+        lost = t.get("time lost, mean [%]", {}).get("with")
+        lines.append(
+            f"- **Speed adaptation on unknown plants** ({ad['plants']} true plants, "
+            f"{ad['samples']} models, eps {100 * ad['eps']:g} %): plants exceeding 4 deg "
+            f"{t[row]['without']:.0f} % -> {t[row]['with']:.0f} %, time lost "
+            f"{_g(lost)} % on average; checks: "
+            + ", ".join(f"{k} {'pass' if v else 'FAIL'}" for k, v in ad["checks"].items())
+            + ".")
+    est = measured.get("estimation")
+    if est:
+        z = est["z"]
+        lines.append(
+            "- **PEM covariance**: every estimate with a Gauss-Newton standard error; "
+            f"|estimate - truth| / standard error at most {max(abs(v) for v in z):.2f} over "
+            f"the {len(z)} parameters; largest correlation {est['correlation_max']:.2f}; "
+            "flagged unidentifiable: "
+            + (", ".join(n for n, f in zip(est["free"], est["unidentifiable"]) if f) or "none")
+            + ".")
+    return lines
+
+
+def render_markdown(measured: dict, meta: dict) -> str:
+    """`report.md`: the run's settings, the claims table, what jaxtruck adds, timings."""
+    rows = verdicts(measured)
+    count = {v: sum(r["verdict"] == v for r in rows) for v in (REPRODUCED, DIFFERS, NOT_RUN)}
+    out = [f"# jaxtruck paper: {meta.get('size', '')} run", "",
+           f"Westny, Olofsson & Frisk, *Uncertainties in Robust Planning and Control of "
+           f"Autonomous Tractor-Trailer Vehicles*, reproduced by jaxtruck "
+           f"{meta.get('versions', {}).get('jaxtruck', '')}. Verdicts are computed from this "
+           f"run; the paper's figures are not available, so its text is compared.", "",
+           f"**{count[REPRODUCED]} reproduced, {count[DIFFERS]} differ, {count[NOT_RUN]} not "
+           f"run** of {len(rows)} claims.", "", "## Sizes", ""]
+    for k, v in meta.get("sizes", {}).items():
+        out.append(f"- `{k}`: {v}")
+    out += ["", "## The paper's claims", "",
+            "| claim | where | the paper | how jaxtruck measures it | jaxtruck | verdict |",
+            "|---|---|---|---|---|---|"]
+    for r in rows:
+        cells = [r["id"], r["where"], r["paper"], r["how"], r["jaxtruck"], f"**{r['verdict']}**"]
+        out.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+    beyond = _beyond_lines(measured)
+    if beyond:
+        out += ["", "## What jaxtruck adds", "", *beyond]
+    out += ["", "## Figures", ""]
+    for name in meta.get("figures", []):
+        out.append(f"- `{name}.png` / `{name}.pdf`")
+    out += ["", "## Timings", "", "| stage | wall time [s] (compilation included) |", "|---|---|"]
+    for k, v in meta.get("timings_s", {}).items():
+        out.append(f"| {k} | {v:.1f} |")
+    out += ["", f"Machine: {meta.get('machine', '')}; devices: {meta.get('devices', '')}; "
+            f"versions: {meta.get('versions', '')}.", ""]
+    return "\n".join(out)
+
+
+def render_json(measured: dict, meta: dict) -> str:
+    """`report.json`: the same as `report.md` as data (claims with verdicts, measured, meta)."""
+    return json.dumps({"meta": meta, "claims": verdicts(measured), "measured": measured},
+                      indent=2, default=_jsonable)
+
+
+def _jsonable(v):
+    import numpy as np
+
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return str(v)
