@@ -6,6 +6,13 @@ import sys
 import time
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors that say where the help is."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}; see `{self.prog} --help`\n")
+
+
 def _params(args):
     from .io import load_params
     from .params import TruckParams
@@ -920,7 +927,13 @@ def main(argv=None) -> int:
     from .scenarios import SCENARIOS
     from .sensitivity import METHODS, PAPER_PARAMETERS
 
-    ap = argparse.ArgumentParser(prog="jaxtruck", description=__doc__, allow_abbrev=False)
+    ap = _Parser(prog="jaxtruck", allow_abbrev=False, description=(
+        "jaxtruck: a differentiable 8-DOF tractor-semitrailer simulator (JAX, Equinox, "
+        "Diffrax) after Westny, Olofsson & Frisk. Start with `jaxtruck paper --quick` (every "
+        "figure of the paper and a report of its claims, a few minutes), then `jaxtruck "
+        "simulate --scenario increasing-curve --plot run.png`. `jaxtruck <command> --help` "
+        "explains each command; SI units throughout, parameters by dotted name "
+        "(`jaxtruck params` lists them)."))
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     def add_params(p):
@@ -1129,6 +1142,11 @@ def main(argv=None) -> int:
         return args.func(args)
     except ParameterError as e:
         print(f"jaxtruck: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # an output (or input) path that cannot be used
+        where = f" {e.filename}" if e.filename else ""
+        print(f"jaxtruck: error: cannot use{where}: {e.strerror or e}; check the path, or "
+              f"choose a folder you can write to", file=sys.stderr)
         return 2
 
 

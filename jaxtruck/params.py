@@ -425,7 +425,7 @@ def _resolve(params: TruckParams, name: str):
         for f in _numeric_fields(module):
             if f.name == fname:
                 return f
-        raise ParameterError(f"unknown parameter {full!r}; known: {', '.join(params.leaf_names())}")
+        raise ParameterError(_unknown(params, full))
 
     if len(parts) == 1:
         f = field_of(params, parts[0], name)
@@ -450,7 +450,18 @@ def _resolve(params: TruckParams, name: str):
     if len(parts) == 2 and parts[0] in ("tractor", "trailer", "fifth_wheel"):
         f = field_of(getattr(params, parts[0]), parts[1], name)
         return (lambda p: getattr(getattr(p, parts[0]), parts[1])), None, f
-    raise ParameterError(f"unknown parameter {name!r}; known: {', '.join(params.leaf_names())}")
+    raise ParameterError(_unknown(params, name))
+
+
+def _unknown(params: TruckParams, name: str) -> str:
+    """The message for an unknown parameter name: the closest names, and where to see all."""
+    import difflib
+
+    names = params.leaf_names()
+    close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+    hint = f"did you mean {' or '.join(close)}? " if close else ""
+    return (f"unknown parameter {name!r}; {hint}the {len(names)} names (SI units) are "
+            f"params.leaf_names(), or `jaxtruck params`")
 
 for _cls in (Unit, FifthWheel, AxleGroups, TruckParams):
     _document(_cls)

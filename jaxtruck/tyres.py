@@ -34,7 +34,8 @@ class AbstractTyreModel(eqx.Module):
 
 
 class LinearTyre(AbstractTyreModel):
-    """The paper's tyre (its section II-A, ground-tire interaction): F_x = C_kappa kappa, F_y = C_alpha alpha, and
+    """The paper's tyre (its section II-A, ground-tire interaction): F_x = C_kappa kappa,
+    F_y = C_alpha alpha, and
 
         (sigma / v_x,n) d alpha/dt + alpha = -arctan(v_y,n / v_x,n).
 

@@ -179,3 +179,22 @@ def test_bench_runs_the_suite_of_the_checkout(capfd, monkeypatch):
     monkeypatch.setattr(cli, "_find_suite", lambda: None)
     assert cli.main(["bench", "--cases", "flops"]) == 2
     assert "source checkout" in capfd.readouterr().err
+
+
+def test_a_newcomers_mistakes_get_one_line_that_says_what_to_do(tmp_path):
+    """A scenario that does not exist, a typo in a parameter name, an unwritable output
+    folder: exit status 2 and one line on stderr naming the problem and the way out."""
+    cases = [(("simulate", "--scenario", "ramp"), ["invalid choice: 'ramp'", "--help"]),
+             (("smulate",), ["invalid choice: 'smulate'", "jaxtruck --help"]),
+             (("simulate", "--set", "trailer.mass=3"),
+              ["unknown parameter 'trailer.mass'", "did you mean trailer.m", "jaxtruck params"]),
+             (("simulate", "--out", str(tmp_path / "file" / "run.npz")),
+              ["cannot use", "choose a folder you can write to"])]
+    (tmp_path / "file").write_text("not a folder")
+    for args, words in cases:
+        r = _run(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1, (args, lines)
+        assert all(w in lines[0] for w in words), (args, lines[0])
+    assert (tmp_path / "file").read_text() == "not a folder"
