@@ -685,8 +685,8 @@ def _paper_figures(study, params) -> dict:
             eps = study.measured["beyond"]["eps"]
             figs[f"{scenario}_propagation"] = pl.plot_propagation(
                 {**a, "eps": np.array([eps])},
-                title=f"{scenario}, window at {float(a['beyond_t0']):g} s: sampling vs "
-                      f"propagation vs worst case")
+                title=f"{scenario}, window at {float(a['beyond_t0']):g} s:\nsampling, "
+                      f"propagation, worst case")
         return figs
     if study.name == "adaptation":
         lim = math.radians(4.0)

@@ -329,14 +329,16 @@ def render_markdown(measured: dict, meta: dict) -> str:
             "|---|---|---|---|---|---|"]
     for r in rows:
         cells = [r["id"], r["where"], r["paper"], r["how"], r["jaxtruck"], f"**{r['verdict']}**"]
-        out.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+        out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     beyond = _beyond_lines(measured)
     if beyond:
         out += ["", "## What jaxtruck adds", "", *beyond]
     out += ["", "## Figures", ""]
     for name in meta.get("figures", []):
         out.append(f"- `{name}.png` / `{name}.pdf`")
-    out += ["", "## Timings", "", "| stage | wall time [s] (compilation included) |", "|---|---|"]
+    out += ["", "## Timings", "", "Wall time of each stage, compilation included; the stages run "
+            "side by side in worker processes, so their times overlap and `total` is the run's.",
+            "", "| stage | wall time [s] |", "|---|---|"]
     for k, v in meta.get("timings_s", {}).items():
         out.append(f"| {k} | {v:.1f} |")
     out += ["", f"Machine: {meta.get('machine', '')}; devices: {meta.get('devices', '')}; "
