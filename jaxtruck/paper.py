@@ -121,11 +121,19 @@ def _timed(fn):
 
 
 def _oscillating(rate) -> np.ndarray:
-    """Sign changes of `rate` [rad/s] above `OSCILLATION_RATE` along the last axis."""
+    """Sign changes of `rate` [rad/s] above `OSCILLATION_RATE` along the last axis (NaN, e.g.
+    beyond a route's end, counts as below it)."""
     r = np.asarray(rate)
     flat = r.reshape(-1, r.shape[-1])
     count = jax.vmap(lambda v: oscillations(v, OSCILLATION_RATE))(np.nan_to_num(flat))
     return np.asarray(count).reshape(r.shape[:-1])
+
+
+def envelope_oscillations(envelope, dt: float) -> np.ndarray:
+    """Sign changes of the rate of a predicted envelope `(..., T)` [rad] sampled every `dt`
+    [s] (above `OSCILLATION_RATE`); NaN samples (beyond a route's end) are left out, never
+    read as a drop to zero."""
+    return _oscillating(np.diff(np.asarray(envelope), axis=-1) / dt)
 
 
 # ------------------------------------------------------------------ Figs 2-4
@@ -336,8 +344,8 @@ def adaptation_study(params: TruckParams, sizes: Sizes, *, seed: int = 0) -> Stu
         p = f"nominal_{flag}_"
         before = arrays["t_decision"] < arrays[p + "t_end"]
         up, lo = arrays[p + "roll_s_upper"][before], arrays[p + "roll_s_lower"][before]
-        env = np.concatenate([up, lo])  # (2K, Tp)
-        osc = _oscillating(np.diff(np.nan_to_num(env), axis=1) / dt)
+        env = np.concatenate([up, lo])  # (2K, Tp), NaN beyond the route's end
+        osc = envelope_oscillations(env, dt)
         measured[flag] = {
             "predicted_peak_roll_deg": _f(np.degrees(np.nanmax(np.abs(env)))),
             "envelope_oscillations": int(np.sum(osc >= 2)),

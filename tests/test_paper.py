@@ -228,3 +228,12 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["fig6_ot_predictions.png", "fig6_ot_predictions.pdf", "prediction_overtake.npz",
          "report.md", "report.json"])
+
+
+def test_a_nan_tail_is_no_oscillation():
+    """An envelope cut off at the route's end (NaN after it) does not reverse there: a roll
+    rising at 0.05 rad/s, then NaN, has no sign change (reading NaN as 0 made one)."""
+    t = np.arange(0.0, 2.0, 0.05)
+    env = np.where(t < 1.0, 0.05 * t, np.nan)
+    assert int(paper.envelope_oscillations(env[None], 0.05)[0]) == 0
+    assert int(paper.envelope_oscillations(np.nan_to_num(env)[None], 0.05)[0]) == 1
