@@ -710,13 +710,16 @@ def _paper_figures(study, params) -> dict:
 def _cmd_paper(args):
     """Run the paper's studies, draw its figures, write the report; everything is written into
     a staging folder inside --out and moved into place at the end (a run stopped midway leaves
-    no file of its own behind)."""
+    no file of its own behind). One run at a time per folder (a lock file)."""
+    import concurrent.futures as cf
+    import fcntl
     import multiprocessing
     import os
     import platform
     import shutil
     import signal
     import tempfile
+    from concurrent.futures.process import BrokenProcessPool
     from dataclasses import asdict
     from pathlib import Path
 
@@ -728,8 +731,8 @@ def _cmd_paper(args):
 
     params = _params(args)
     sizes = paper.QUICK if args.quick else paper.FULL
-    stages = paper.STAGES if args.stages == "all" else tuple(
-        s.strip() for s in args.stages.split(",") if s.strip())
+    stages = paper.STAGES if args.stages == "all" else tuple(dict.fromkeys(
+        s.strip() for s in args.stages.split(",") if s.strip()))
     if args.jobs < 1:
         print(f"jaxtruck: error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
         return 2
@@ -739,94 +742,134 @@ def _cmd_paper(args):
               file=sys.stderr)
         return 2
     out = Path(args.out)
+    created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
-        for stale in out.glob(".paper-partial-*"):  # left by a run that was killed
-            shutil.rmtree(stale, ignore_errors=True)
-        staging = Path(tempfile.mkdtemp(prefix=".paper-partial-", dir=out))
+        lock = open(out / ".paper.lock", "w")  # noqa: SIM115 (held for the whole run)
     except OSError as e:
         print(f"jaxtruck: error: cannot write into --out {out}: {e.strerror or e}; choose a "
               f"folder you can write to", file=sys.stderr)
         return 2
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        print(f"jaxtruck: error: another jaxtruck paper is writing into {out}; wait for it or "
+              f"choose another --out", file=sys.stderr)
+        lock.close()
+        return 2
+    for stale in out.glob(".paper-partial-*"):  # left by a killed run (we hold the lock)
+        shutil.rmtree(stale, ignore_errors=True)
+    staging = Path(tempfile.mkdtemp(prefix=".paper-partial-", dir=out))
 
     def stop(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        raise KeyboardInterrupt(signum)
 
     previous = signal.signal(signal.SIGTERM, stop)
-    measured, timings, written, pool = {}, {}, [], None
+    measured, timings, written, pool, ok = {}, {}, [], None, False
     t_all = time.perf_counter()
     try:
         print(f"jaxtruck paper ({sizes.name} size) on {jax.device_count()} device(s), "
               f"{args.jobs} process(es): {len(stages)} stages into {out}/", flush=True)
         # the stages run in worker processes, so that one compiles (single-threaded XLA
-        # work) while another computes; the figures are drawn here as each stage finishes
-        ctx = multiprocessing.get_context("spawn")
-        pool = ctx.Pool(min(args.jobs, len(stages)))
+        # work) while another computes; the figures are drawn here as each stage finishes.
+        # A worker that dies raises BrokenProcessPool here instead of hanging.
+        pool = cf.ProcessPoolExecutor(min(args.jobs, len(stages)),
+                                      mp_context=multiprocessing.get_context("spawn"),
+                                      initializer=_paper_worker_init, initargs=(os.getpid(),))
         toml = _params_toml(params)
         order = sorted(stages, key=paper.STAGES_BY_COST.index)  # the longest first
-        pending = {name: pool.apply_async(_paper_stage, (name, toml, args.quick))
-                   for name in order}
-        done = 0
-        while pending:
-            finished = [n for n, r in pending.items() if r.ready()]
-            if not finished:
-                time.sleep(0.2)
-                continue
-            for name in finished:
-                study = pending.pop(name).get()
-                t0 = time.perf_counter()
-                figs = _paper_figures(study, params)
-                for fname, fig in figs.items():
-                    for suffix in ("png", "pdf"):
-                        save_figure(fig, staging / f"{fname}.{suffix}")
-                    plt.close(fig)
-                save_npz(staging / f"{study.name}.npz", study.arrays,
-                         {"study": study.name, "sizes": asdict(sizes),
-                          "measured": study.measured})
-                written += ([f"{f}.{s}" for f in figs for s in ("png", "pdf")]
-                            + [f"{study.name}.npz"])
-                measured[study.name] = study.measured
-                timings[name] = study.seconds
-                done += 1
-                bar = "#" * done + "." * (len(stages) - done)
-                print(f"[{bar}] {done}/{len(stages)} {name}: {study.seconds:.1f} s, figures "
-                      f"{time.perf_counter() - t0:.1f} s ({', '.join(figs)})", flush=True)
-        pool.close()
+        futures = {pool.submit(_paper_stage, name, toml, args.quick): name for name in order}
+        for done, future in enumerate(cf.as_completed(futures), start=1):
+            name, study = futures[future], future.result()
+            t0 = time.perf_counter()
+            figs = _paper_figures(study, params)
+            for fname, fig in figs.items():
+                for suffix in ("png", "pdf"):
+                    save_figure(fig, staging / f"{fname}.{suffix}")
+                plt.close(fig)
+            save_npz(staging / f"{study.name}.npz", study.arrays,
+                     {"study": study.name, "sizes": asdict(sizes), "measured": study.measured})
+            written += [f"{f}.{s}" for f in figs for s in ("png", "pdf")] + [f"{study.name}.npz"]
+            measured[study.name] = study.measured
+            timings[name] = study.seconds
+            bar = "#" * done + "." * (len(stages) - done)
+            print(f"[{bar}] {done}/{len(stages)} {name}: {study.seconds:.1f} s, figures "
+                  f"{time.perf_counter() - t0:.1f} s ({', '.join(figs)})", flush=True)
         timings["total"] = time.perf_counter() - t_all
         measured = {n: measured[n] for n in stages}  # the paper's order
         timings = {**{n: timings[n] for n in stages}, "total": timings["total"]}
         meta = {"size": sizes.name, "sizes": asdict(sizes), "stages": list(stages),
                 "figures": sorted({w.rsplit(".", 1)[0] for w in written
                                    if w.endswith(".png")}),
-                "timings_s": timings, "versions": _versions(),
+                "timings_s": timings, "versions": {**_versions(), "commit": _git_commit()},
                 "devices": [str(d) for d in jax.devices()],
                 "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores",
-                "params_toml": _params_toml(params)}
-        meta["files"] = written
-        previous_files = _previous_files(out / "report.json")
+                "params_toml": _params_toml(params), "files": list(written)}
         for fname, text in (("report.md", report.render_markdown(measured, meta)),
                             ("report.json", report.render_json(measured, meta))):
             _atomic(staging / fname, lambda fh, text=text: fh.write(text.encode()))
-        written += ["report.md", "report.json"]
-        for fname in written:  # each file atomically into place, the report last
-            os.replace(staging / fname, out / fname)
-        for fname in previous_files - set(written):  # the folder holds one run's files
-            (out / fname).unlink(missing_ok=True)
-        rows = report.verdicts(measured)
-        for r in rows:
+        # commit: signals wait until every file is in place (the previous run's leftovers
+        # go first, the report last)
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            for fname in _previous_files(out / "report.json") - set(written):
+                (out / fname).unlink(missing_ok=True)
+            for fname in [*written, "report.md", "report.json"]:
+                os.replace(staging / fname, out / fname)
+            ok = True
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+        for r in report.verdicts(measured):
             print(f"  {r['verdict']:>10}  {r['id']}: {r['jaxtruck']}")
-        print(f"wrote {len(written)} files to {out}/ (report.md, report.json) in "
+        print(f"wrote {len(written) + 2} files to {out}/ (report.md, report.json) in "
               f"{timings['total']:.1f} s")
         return 0
-    except KeyboardInterrupt:
-        print("jaxtruck: interrupted: nothing of this run was written", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        signum = e.args[0] if e.args and isinstance(e.args[0], int) else signal.SIGINT
+        if not ok:
+            print("jaxtruck: interrupted: nothing of this run was written", file=sys.stderr)
+        return 128 + int(signum)
+    except BrokenProcessPool as e:
+        print(f"jaxtruck: error: a worker process died ({e}); nothing of this run was "
+              f"written", file=sys.stderr)
+        return 1
     finally:
         if pool is not None:
-            pool.terminate()
-            pool.join()
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=True, cancel_futures=True)
         signal.signal(signal.SIGTERM, previous)
         shutil.rmtree(staging, ignore_errors=True)
+        (out / ".paper.lock").unlink(missing_ok=True)
+        lock.close()
+        if created and not ok and not any(out.iterdir()):
+            out.rmdir()
+
+
+def _paper_worker_init(parent: int):
+    """A worker of `jaxtruck paper` ends when its parent does (even a killed one)."""
+    import os
+    import threading
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _git_commit():
+    """The checkout's commit, when jaxtruck runs from a git checkout (else None)."""
+    import subprocess
+    from pathlib import Path
+
+    try:
+        r = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                           cwd=Path(__file__).parent, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout.strip() or None if r.returncode == 0 else None
 
 
 def _paper_stage(name: str, params_toml: str, quick: bool):

@@ -48,6 +48,11 @@ from .warning import LANE_DEPARTURE, ROLLOVER, Limits, oscillations
 EPS = (0.05, 0.10, 0.15)
 ROLL_LIMIT_DEG = 4.0  # the paper's rollover threshold (section V-B)
 OSCILLATION_RATE = 0.02  # [rad/s] roll-rate magnitude for counting sign changes
+SETTLE = 1.5  # [s] after a restart: about one roll period of the trailer (1.1 s), the
+# transient of a sampled model started from the nominal state, not its own equilibrium
+# coordinates of the geometry, whose p dx/dp depends on where their origin is (left out of
+# the ranking judged for "other parameters have less impact"; the CoG heights stay in)
+COORDINATES = ("x_G", "x", "x_a", "h_a", "x_front", "x_rear", "width", "b", "w", "h_H")
 
 # the shipped data set's truth (data/make_synthetic.sh): factor on the nominal value
 TRUTH = {"axles.front.C_alpha": 0.9, "axles.drive.C_alpha": 1.1, "axles.trailer.C_alpha": 0.92,
@@ -63,8 +68,9 @@ class Sizes:
     propagation comparison; `plants`, `adaptation_samples`: true plants and the supervisor's
     models of the speed adaptation (Fig 7); `sweep_speeds_kmh`, `sweep_steer_deg`: the grid of
     the x_t / y_t sensitivity ratio; `rank`: rank every parameter of the model by its
-    sensitivity (a jacfwd in 77 directions); `closed_loop`: closed- against open-loop
-    sensitivities on IC; `train`, `held_out`: the estimation example's manoeuvres;
+    sensitivity (a jacfwd in every direction, 61 in the nominal layout); `closed_loop`:
+    closed- against open-loop sensitivities on IC; `train`, `held_out`: the estimation
+    example's manoeuvres;
     `fit_steps`: most Levenberg-Marquardt steps (it converged in 8 on the quick example);
     `worst_case`: the gradient-ascent worst-case search beside the propagation."""
 
@@ -188,6 +194,20 @@ def sensitivity_study(params: TruckParams, sizes: Sizes) -> Study:
     ok = ~lifted
     below = [(sizes.sweep_speeds_kmh[i], sizes.sweep_steer_deg[j])
              for i, j in zip(*np.nonzero(ok & (ratio < 1)))]
+    planar = np.asarray(sweep.peak)  # (S, D, 4): x_t, y_t, x_s, y_s
+    rises = [bool(planar[i, j + 1, k] > planar[i, j, k])
+             for i in range(planar.shape[0]) for j in range(planar.shape[1] - 1)
+             for k in range(planar.shape[2]) if ok[i, j] and ok[i, j + 1]]
+    measured["growth_with_steering"] = {
+        "rising_steps": int(sum(rises)), "steps": len(rises),
+        "at_50_kmh": ({sig: [_f(v) for v in planar[list(sizes.sweep_speeds_kmh).index(50.0),
+                                                    :, k]]
+                       for k, sig in enumerate(sweep.signals)}
+                      if 50.0 in sizes.sweep_speeds_kmh else None)}
+    measured["lift_off_at_paper_point"] = (
+        bool(lifted[list(sizes.sweep_speeds_kmh).index(50.0),
+                    list(sizes.sweep_steer_deg).index(8.0)])
+        if 50.0 in sizes.sweep_speeds_kmh and 8.0 in sizes.sweep_steer_deg else None)
     measured["sweep"] = {
         "ratio_x_t_over_y_t": np.where(ok, ratio, np.nan).tolist(),
         "speeds_kmh": list(sizes.sweep_speeds_kmh), "steer_deg": list(sizes.sweep_steer_deg),
@@ -207,6 +227,9 @@ def sensitivity_study(params: TruckParams, sizes: Sizes) -> Study:
                       rank_peak=np.asarray(ranked.peak))
         measured["ranking"] = {sig: [name for name, _ in ranked.ranking(sig)[:8]]
                                for sig in ranked.signals}
+        measured["ranking_without_coordinates"] = {
+            sig: [name for name, _ in ranked.ranking(sig)
+                  if name.split(".")[-1] not in COORDINATES][:8] for sig in ranked.signals}
     if sizes.closed_loop:
         ic = get_scenario("increasing-curve")
         closed = sensitivities(ic, params, PAPER_PARAMETERS, open_loop=False)
@@ -262,6 +285,7 @@ def prediction_study(params: TruckParams, sizes: Sizes, scenario: str, *, seed: 
         lateral = (hx[:, None] * dy - hy[:, None] * dx) / norm[:, None]
         roll = np.degrees(np.abs(pred.state("roll_s")))
         osc = _oscillating(pred.state("roll_rate_s"))  # (W, N)
+        settled = _oscillating(pred.state("roll_rate_s")[..., pred.t >= SETTLE])
         ok = pred.status == 0
         measured["eps"][f"{eps:g}"] = {
             "max_displacement_m": _f(np.nanmax(dist)),
@@ -270,6 +294,8 @@ def prediction_study(params: TruckParams, sizes: Sizes, scenario: str, *, seed: 
             "peak_roll_deg": _f(np.nanmax(roll)),
             "samples_over_limit": int(np.sum(np.nanmax(roll, axis=(0, 2)) > ROLL_LIMIT_DEG)),
             "samples_oscillating": int(np.sum(np.any((osc >= 2) & ok, axis=0))),
+            "samples_oscillating_after_settling": int(np.sum(np.any((settled >= 2) & ok,
+                                                                    axis=0))),
             "failed": int(np.sum(~ok)),
         }
     measured["nominal_peak_roll_deg"] = _f(np.degrees(np.abs(nominal[..., names.index("roll_s")]
@@ -346,9 +372,11 @@ def adaptation_study(params: TruckParams, sizes: Sizes, *, seed: int = 0) -> Stu
         up, lo = arrays[p + "roll_s_upper"][before], arrays[p + "roll_s_lower"][before]
         env = np.concatenate([up, lo])  # (2K, Tp), NaN beyond the route's end
         osc = envelope_oscillations(env, dt)
+        settled = envelope_oscillations(env[:, arrays["t_prediction"] >= SETTLE], dt)
         measured[flag] = {
             "predicted_peak_roll_deg": _f(np.degrees(np.nanmax(np.abs(env)))),
             "envelope_oscillations": int(np.sum(osc >= 2)),
+            "envelope_oscillations_after_settling": int(np.sum(settled >= 2)),
             "plant_peak_roll_deg": _f(np.degrees(np.nanmax(np.abs(
                 arrays[p + "roll_s"][arrays[p + "t"] <= arrays[p + "t_end"]])))),
             "t_end_s": _f(arrays[p + "t_end"]),

@@ -1,8 +1,10 @@
 """The paper's claims beside what jaxtruck measured, and the report (`report.md`, `report.json`)
 of `jaxtruck paper`.
 
-The paper's figure files are not available, so its text is what is compared: every
-quantitative and qualitative statement of sections II-B and V, each as a `Claim` with the
+The paper's figure files are not available, so its text is what is compared: the
+quantitative and qualitative statements of sections II-B and V that a run can measure (its
+interpretations, e.g. that steering magnitude matters more than speed on OT, are left to the
+reader of the numbers), each as a `Claim` with the
 paper's words, how jaxtruck measures it and a verdict function over the studies' `measured`
 dicts (`paper.Study.measured`, keyed by study name). Verdicts are computed from the run:
 `reproduced`, `differs` (with the numbers), or `not run` (its study was not part of this
@@ -39,23 +41,34 @@ def _g(v, digits=3) -> str:
 def _pem(m):
     clean = [v for run in m["fit_held_out_noise_free"].values() for v in run.values()]
     noisy = [v for run in m["fit_held_out"].values() for v in run.values()]
+    start = [v for run in m.get("fit_held_out_noise_free_at_start", {}).values()
+             for v in run.values()]
     ok = min(clean) >= 95.0
     return ok, (f"held-out runs {', '.join(m['held_out'])} (trained on "
-                f"{', '.join(m['train'])}): fit against the noise-free truth "
-                f"{min(clean):.1f}-{max(clean):.1f} %, against the noisy recording "
-                f"{min(noisy):.1f}-{max(noisy):.1f} %")
+                f"{', '.join(m['train'])}; {m.get('steps', '?')} LM steps, "
+                f"{'converged' if m.get('converged') else 'not converged to tolerance'}): "
+                f"fit against the noise-free truth {min(clean):.1f}-{max(clean):.1f} % "
+                + (f"(nominal start {min(start):.1f}-{max(start):.1f} %)" if start else "")
+                + f", against the noisy recording {min(noisy):.1f}-{max(noisy):.1f} %")
 
 
 def _growth(m):
-    g = m["planar_growth_late_over_early"]
-    return all(v > 1 for v in g.values()), (
-        "peak |p dx/dp| over 2.5-5 s / over 0-2.5 s: "
-        + ", ".join(f"{k} {v:.3g}" for k, v in g.items()))
+    g = m["growth_with_steering"]
+    r, n = g["rising_steps"], g["steps"]
+    at50 = g.get("at_50_kmh") or {}
+    line = "; at 50 km/h " + ", ".join(
+        f"{k} " + "/".join(_g(v, 2) for v in vals) + " m" for k, vals in at50.items()) \
+        if at50 else ""
+    return n > 0 and r >= 0.9 * n, (
+        f"peak |p dx/dp| (C_alpha,s) rises with the final steering angle in {r} of {n} steps "
+        f"of the grid (2-12 deg, below lift-off, x_t y_t x_s y_s){line} over 2-12 deg")
 
 
 def _xt_yt(m):
     r = m["peak_x_t_over_y_t_C_alpha"]
-    return r > 1, f"peak |p dx_t/dC| / peak |p dy_t/dC| = {r:.3g} at 50 km/h, 8 deg"
+    lift = (" (in this model a wheel of that run lifts off near its end)"
+            if m.get("lift_off_at_paper_point") else "")
+    return r > 1, f"peak |p dx_t/dC| / peak |p dy_t/dC| = {r:.3g} at 50 km/h, 8 deg{lift}"
 
 
 def _sweep(m):
@@ -97,19 +110,31 @@ def _mh(m):
         + "; yaw_s: m " + f"{yaw['trailer.m']:.3g} deg, h {yaw['trailer.h']:.3g} deg")
 
 
+_PAPER_SIX = {"trailer.m", "trailer.h", "trailer.Ixx", "trailer.Izz", "axles.trailer.C_alpha",
+              "axles.trailer.sigma"}
+
+
 def _others(m):
-    if "ranking" not in m:
+    if "ranking_without_coordinates" not in m:
         return None, "the ranking of every parameter runs at the full size only"
-    paper = {"trailer.m", "trailer.h", "trailer.Ixx", "trailer.Izz", "axles.trailer.C_alpha",
-             "axles.trailer.sigma"}
     lines, ok = [], True
     for sig in ("y_s", "roll_s"):
-        trailer = [n for n in m["ranking"][sig] if n.startswith(("trailer.", "axles.trailer."))]
+        ranked = m["ranking_without_coordinates"][sig]
+        trailer = [n for n in ranked if n.startswith(("trailer.", "axles.trailer."))]
         first = trailer[0] if trailer else None
-        ok &= first in paper
-        lines.append(f"{sig}: most influential trailer parameter {first}; top 3 overall "
-                     + ", ".join(m["ranking"][sig][:3]))
+        ok &= first in _PAPER_SIX
+        lines.append(f"{sig}: most influential trailer parameter {first} (top 3: "
+                     + ", ".join(ranked[:3]) + "; with the coordinates: "
+                     + ", ".join(m["ranking"][sig][:3]) + ")")
     return ok, "; ".join(lines)
+
+
+def _c_alpha(m):
+    if "ranking_without_coordinates" not in m:
+        return None, "the ranking of every parameter runs at the full size only"
+    tops = {sig: m["ranking_without_coordinates"][sig][:3] for sig in ("y_t", "y_s")}
+    ok = all(any(n.endswith(".C_alpha") for n in top) for top in tops.values())
+    return ok, "; ".join(f"{sig}: top 3 " + ", ".join(top) for sig, top in tops.items())
 
 
 def _displacement(m):
@@ -137,7 +162,9 @@ def _osc(m):
         f"{e['samples_oscillating']}/{m['samples']} samples at eps 15 % with a roll-rate "
         f"cycle above 0.02 rad/s in a window ({m['eps']['0.1']['samples_oscillating']} at 10 %, "
         f"{m['eps']['0.05']['samples_oscillating']} at 5 %; the nominal model in "
-        f"{m['nominal_oscillating_windows']} windows)")
+        f"{m['nominal_oscillating_windows']} windows); after the first 1.5 s of each window "
+        f"(the restart transient) {e.get('samples_oscillating_after_settling', 'n/a')} at "
+        f"15 %")
 
 
 def _minor(m):
@@ -156,10 +183,13 @@ def _ot_spread(m):
 
 def _fig7(m):
     w, wo = m["with"], m["without"]
-    ok = w["envelope_oscillations"] == 0 and w["predicted_peak_roll_deg"] <= 4.0
+    ok = (w["envelope_oscillations"] == 0 and w["predicted_peak_roll_deg"] <= 4.0
+          and w["plant_peak_roll_deg"] <= 4.0)
     return ok, (f"nominal plant's predictions (eps 15 %): oscillating envelope windows "
                 f"{wo['envelope_oscillations']} without, {w['envelope_oscillations']} with "
-                f"adaptation; predicted peak roll {wo['predicted_peak_roll_deg']:.2f} -> "
+                f"adaptation ({wo.get('envelope_oscillations_after_settling', 'n/a')} and "
+                f"{w.get('envelope_oscillations_after_settling', 'n/a')} after the first 1.5 s "
+                f"of each window); predicted peak roll {wo['predicted_peak_roll_deg']:.2f} -> "
                 f"{w['predicted_peak_roll_deg']:.2f} deg; plant's peak "
                 f"{wo['plant_peak_roll_deg']:.2f} -> {w['plant_peak_roll_deg']:.2f} deg; route "
                 f"end at {wo['t_end_s']:.1f} s -> {w['t_end_s']:.1f} s")
@@ -172,11 +202,17 @@ CLAIMS = (
           "scenarios.",
           "eight parameters fitted by Levenberg-Marquardt to synthetic recordings with noise; "
           "reproduced if every output of every held-out run fits >= 95 % (MATLAB compare's "
-          "fit) against the noise-free truth", "estimation", _pem),
+          "fit) against the noise-free truth. An easier test than the paper's: the truth has "
+          "this model's structure and differs in exactly the eight fitted parameters (the "
+          "paper fitted to TruckMaker, a different model), the inputs are noise-free, and "
+          "no friction coefficient is fitted (the linear tyres have none)", "estimation",
+          _pem),
     Claim("sens-growth", "V-A, Fig 2", "Unsurprisingly, as the steering angle increases, the "
           "sensitivities increase as well.",
-          "the peak |p dx/dp| (C_alpha,s) of x_t, y_t, x_s, y_s over the second half of the "
-          "ramp against the first: reproduced if every ratio > 1", "sensitivity", _growth),
+          "the peak |p dx/dp| (C_alpha,s) of x_t, y_t, x_s, y_s over ramps to 2-12 deg at "
+          "20-70 km/h: reproduced if it rises from one final angle to the next in at least "
+          "90 % of the grid's steps (points with a wheel lift-off left out)", "sensitivity",
+          _growth),
     Claim("x-over-y", "V-A, Fig 2", "the tractor longitudinal position x_t is seemingly more "
           "sensitive than its respective lateral position y_t.",
           "peak |p dx_t/dC_alpha,s| / peak |p dy_t/dC_alpha,s| on the ramp steer (50 km/h, "
@@ -204,10 +240,18 @@ CLAIMS = (
           "dimensions and their impact on the roll angle.",
           "m_s and h_s have the two largest peak roll_s sensitivities of the six", "sensitivity",
           _mh),
+    Claim("c-alpha-lateral", "V-A", "The cornering stiffness is one of the most important "
+          "model parameters for accurate prediction of lateral position.",
+          "every parameter ranked by peak |p dy/dp| on the ramp steer (the geometry's "
+          "coordinates left out: their p dx/dp depends on where their origin is): reproduced "
+          "if a cornering stiffness is among the top 3 for both y_t and y_s", "sensitivity",
+          _c_alpha),
     Claim("others-less", "V-A", "Additional parameters were investigated but found to have "
           "less impact on the system and were therefore omitted.",
-          "every parameter ranked (jacfwd in all directions): reproduced if, for y_s and "
-          "roll_s, the most influential trailer parameter is one of the paper's six",
+          "every parameter ranked (jacfwd in all directions), the geometry's coordinates (x_G, "
+          "axle positions, outline, tracks, h_H) left out, the CoG heights kept: reproduced "
+          "if, for y_s and roll_s, the most influential trailer parameter is one of the "
+          "paper's six (the ranking with the coordinates is reported beside it)",
           "sensitivity", _others),
     Claim("ic-displacement", "V-B, Fig 5", "the worst-case illustrates a displacement error of "
           "approx +-0.5 m.",
@@ -222,7 +266,10 @@ CLAIMS = (
     Claim("ic-oscillation", "V-B, Fig 5", "and for several unfortunate combinations also "
           "significant oscillations.",
           "at least 2 samples at eps 15 % with a full roll-rate cycle above 0.02 rad/s in a "
-          "window", "prediction_increasing-curve", _osc),
+          "window of the paper's protocol. The cycles come almost all from the restart: each "
+          "model starts from the nominal state, not its own equilibrium, and settles in about "
+          "one roll period (1.1 s); the count after the first 1.5 s is reported beside it",
+          "prediction_increasing-curve", _osc),
     Claim("ic-minor", "V-B", "Even at modest speeds, the vehicle can enter critical operating "
           "regions for minor perturbations in the parameter values.",
           "a sample over 4 deg at eps 10 % or less (a 10 % error in mass or CoG height is a "
@@ -235,8 +282,10 @@ CLAIMS = (
     Claim("fig7", "V-B-1, Fig 7", "Interestingly, all of the oscillations seen in Fig 5 can "
           "be eliminated, and the angle kept within moderate bounds.",
           "the nominal plant with speed adaptation: no predicted envelope (min / max over the "
-          "models) with a full cycle of its rate above 0.02 rad/s, and the predicted peak roll "
-          "within 4 deg", "adaptation", _fig7),
+          "models, the paper's protocol, restart transients included) with a full cycle of "
+          "its rate above 0.02 rad/s, and the predicted and the plant's peak roll within "
+          "4 deg (the adaptation aims the prediction at 0.9 x 4 deg, so that bound is close "
+          "to its design; the plant's is the test)", "adaptation", _fig7),
 )
 
 
@@ -303,7 +352,8 @@ def _beyond_lines(measured: dict) -> list[str]:
         z = est["z"]
         lines.append(
             "- **PEM covariance**: every estimate with a Gauss-Newton standard error; "
-            f"|estimate - truth| / standard error at most {max(abs(v) for v in z):.2f} over "
+            f"|estimate - truth| / standard error at most "
+            f"{max((abs(v) for v in z if v == v), default=float('nan')):.2f} over "
             f"the {len(z)} parameters; largest correlation {est['correlation_max']:.2f}; "
             "flagged unidentifiable: "
             + (", ".join(n for n, f in zip(est["free"], est["unidentifiable"]) if f) or "none")
@@ -348,8 +398,21 @@ def render_markdown(measured: dict, meta: dict) -> str:
 
 def render_json(measured: dict, meta: dict) -> str:
     """`report.json`: the same as `report.md` as data (claims with verdicts, measured, meta)."""
-    return json.dumps({"meta": meta, "claims": verdicts(measured), "measured": measured},
-                      indent=2, default=_jsonable)
+    doc = {"meta": meta, "claims": verdicts(measured), "measured": measured}
+    return json.dumps(_finite(doc), indent=2, default=_jsonable, allow_nan=False)
+
+
+def _finite(v):
+    """NaN and infinities as null (strict JSON), through dicts, lists and tuples."""
+    import math
+
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
 
 
 def _jsonable(v):

@@ -34,7 +34,9 @@ def _measured(**over):
     ot = {e: dict(v, max_lateral_displacement_m=0.2) for e, v in eps.items()}
     m = {
         "sensitivity": {
-            "planar_growth_late_over_early": {"x_t": 3.0, "y_t": 2.0, "x_s": 4.0, "y_s": 2.5},
+            "growth_with_steering": {"rising_steps": 40, "steps": 42,
+                                     "at_50_kmh": {"x_t": [0.1, 0.3], "y_t": [0.2, 0.5]}},
+            "lift_off_at_paper_point": False,
             "peak_x_t_over_y_t_C_alpha": 1.3,
             "peak": {"roll_s": {"trailer.m": 4.0, "trailer.h": 10.0, "trailer.Ixx": 0.03,
                                 "trailer.Izz": 0.02, "axles.trailer.C_alpha": 0.1,
@@ -46,8 +48,13 @@ def _measured(**over):
             "sweep": {"points_y_t_more_sensitive": [[20.0, 12.0], [30.0, 10.0]],
                       "mean_speed_kmh_y_t_more": 25.0, "mean_speed_kmh_x_t_more": 50.0,
                       "mean_steer_deg_y_t_more": 11.0, "mean_steer_deg_x_t_more": 6.0},
-            "ranking": {"y_s": ["axles.drive.C_alpha", "axles.trailer.C_alpha", "trailer.m"],
+            "ranking": {"y_s": ["trailer.x_G", "axles.trailer.C_alpha", "trailer.m"],
+                        "y_t": ["axles.front.C_alpha", "tractor.x_G", "trailer.m"],
                         "roll_s": ["trailer.h", "trailer.m", "tractor.h"]},
+            "ranking_without_coordinates": {
+                "y_s": ["axles.drive.C_alpha", "axles.trailer.C_alpha", "trailer.m"],
+                "y_t": ["axles.front.C_alpha", "trailer.m", "tractor.Izz"],
+                "roll_s": ["trailer.h", "trailer.m", "tractor.h"]},
         },
         "prediction_increasing-curve": {"samples": 100, "eps": eps, "nominal_peak_roll_deg": 3.1,
                                         "nominal_oscillating_windows": 0},
@@ -89,17 +96,23 @@ def test_every_claim_is_reproduced_on_numbers_that_satisfy_it():
 
 @pytest.mark.parametrize("key, value, claim", [
     ("sensitivity/peak_x_t_over_y_t_C_alpha", 0.43, "x-over-y"),
-    ("sensitivity/planar_growth_late_over_early", {"x_t": 0.9, "y_t": 2.0}, "sens-growth"),
+    ("sensitivity/growth_with_steering/rising_steps", 30, "sens-growth"),
     ("sensitivity/sweep/mean_speed_kmh_y_t_more", 60.0, "x-over-y-speed"),
     ("sensitivity/roll_s_Izz_over_Ixx", 0.05, "izz-cross"),
     ("sensitivity/roll_s_Ixx_extrema_s", [1.0, 2.0], "roll-periodic"),
-    ("sensitivity/ranking", {"y_s": ["trailer.x_G"], "roll_s": ["trailer.h"]}, "others-less"),
+    ("sensitivity/ranking_without_coordinates",
+     {"y_s": ["trailer.cdA", "axles.front.C_alpha"], "y_t": ["axles.front.C_alpha"],
+      "roll_s": ["trailer.h"]}, "others-less"),
+    ("sensitivity/ranking_without_coordinates",
+     {"y_s": ["trailer.m", "trailer.h"], "y_t": ["axles.front.C_alpha"],
+      "roll_s": ["trailer.h"]}, "c-alpha-lateral"),
     ("prediction_increasing-curve/eps/0.15/max_lateral_displacement_m", 1.8, "ic-displacement"),
     ("prediction_increasing-curve/eps/0.15/peak_roll_deg", 4.4, "ic-roll"),
     ("prediction_increasing-curve/eps/0.15/samples_oscillating", 1, "ic-oscillation"),
     ("prediction_overtake/eps/0.15/max_lateral_displacement_m", 0.9, "ot-spread"),
     ("adaptation/with/envelope_oscillations", 4, "fig7"),
     ("adaptation/with/predicted_peak_roll_deg", 4.3, "fig7"),
+    ("adaptation/with/plant_peak_roll_deg", 4.2, "fig7"),
     ("estimation/fit_held_out_noise_free", {"slalom": {"roll_s": 94.0}}, "pem-accuracy"),
 ])
 def test_a_claim_differs_when_its_number_does(key, value, claim):
@@ -117,9 +130,10 @@ def test_minor_perturbation_claim_needs_an_exceedance_at_ten_percent_or_less():
 
 def test_claims_of_studies_not_run_say_so_and_the_report_renders():
     m = _measured()
-    del m["adaptation"], m["prediction_overtake"], m["sensitivity"]["ranking"]
+    del m["adaptation"], m["prediction_overtake"], m["sensitivity"]["ranking_without_coordinates"]
     v = _verdicts(m)
-    assert v["fig7"] == v["ot-spread"] == v["others-less"] == report.NOT_RUN
+    assert (v["fig7"] == v["ot-spread"] == v["others-less"] == v["c-alpha-lateral"]
+            == report.NOT_RUN)
     meta = {"size": "quick", "sizes": {"samples": 20}, "figures": ["fig2_planar_C_alpha"],
             "timings_s": {"sensitivity": 1.0}, "versions": {"jaxtruck": "x"}}
     md = report.render_markdown(m, meta)
@@ -165,7 +179,12 @@ def test_bad_stage_and_unwritable_folder_give_one_clear_line(tmp_path):
 
 def test_interrupted_run_leaves_no_file_of_its_own(tmp_path):
     """SIGTERM after the first stage has finished (its figures are drawn, in the staging
-    folder): the folder holds what it held before, and no staging folder."""
+    folder): exit status 143, the folder holds what it held before, no staging folder, no
+    lock, and the worker processes are gone; a second run into a folder that is being
+    written is refused."""
+    import queue
+    import threading
+
     out = tmp_path / "paper"
     out.mkdir()
     (out / "report.md").write_text("an earlier report\n")
@@ -174,18 +193,38 @@ def test_interrupted_run_leaves_no_file_of_its_own(tmp_path):
                                  "--out", str(out)), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env={**os.environ,
                                                                     "PYTHONUNBUFFERED": "1"})
-    seen = []
-    deadline = time.monotonic() + 400
-    for line in proc.stdout:
-        seen.append(line)
-        if " sensitivity: " in line or time.monotonic() > deadline:
-            break
+    lines = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(s) for s in proc.stdout], daemon=True).start()
+    seen, deadline = [], time.monotonic() + 400
+    while time.monotonic() < deadline and not any(" sensitivity: " in s for s in seen):
+        try:
+            seen.append(lines.get(timeout=5))
+        except queue.Empty:
+            assert proc.poll() is None, proc.stderr.read()
+        if len(seen) == 1:  # the run has started: a second one into the folder is refused
+            r = subprocess.run(_cli("paper", "--quick", "--stages", "prediction_overtake",
+                                    "--out", str(out)), capture_output=True, text=True,
+                               timeout=120)
+            assert r.returncode == 2 and "another jaxtruck paper" in r.stderr, r.stderr
     assert any(" sensitivity: " in s for s in seen), seen
+    children = _children(proc.pid)
+    assert children  # the workers
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 143, err
     assert sorted(p.name for p in out.iterdir()) == ["report.md"]
     assert (out / "report.md").read_text() == "an earlier report\n"
+    time.sleep(2)
+    assert not [c for c in children if Path(f"/proc/{c}").exists()
+                and "zombie" not in Path(f"/proc/{c}/status").read_text().lower()]
+
+
+def _children(pid):
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(c) for c in text.split()]
 
 
 FIGURES = ("fig2_planar_C_alpha", "fig3_angles_inertia", "fig4_angles_mass_height",
