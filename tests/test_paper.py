@@ -252,8 +252,10 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
     data = json.loads((out / "report.json").read_text())
     assert [c["id"] for c in data["claims"]] == [c.id for c in report.CLAIMS]
     assert data["claims"] == report.verdicts(data["measured"])
+    full_only = {"others-less", "c-alpha-lateral"}  # the ranking runs at the full size only
     assert all(c["verdict"] in (report.REPRODUCED, report.DIFFERS) for c in data["claims"]
-               if c["id"] != "others-less")  # the ranking runs at the full size only
+               if c["id"] not in full_only)
+    assert all(c["verdict"] == report.NOT_RUN for c in data["claims"] if c["id"] in full_only)
     md = (out / "report.md").read_text()
     assert all(f"| {c.id} |" in md for c in report.CLAIMS) and "## What jaxtruck adds" in md
     assert set(data["meta"]["timings_s"]) == {*paper.STAGES, "total"}
