@@ -35,7 +35,7 @@ class Claim:
 
 
 def _g(v, digits=3) -> str:
-    return "n/a" if v is None else f"{v:.{digits}g}"
+    return "n/a" if v is None or v != v else f"{v:.{digits}g}"
 
 
 def _pem(m):
@@ -82,7 +82,7 @@ def _sweep(m):
         j = s["steer_deg"].index(8.0)
         trend = ("; the ratio at 8 deg over " + "/".join(f"{v:g}" for v in s["speeds_kmh"])
                  + " km/h: " + "/".join(_g(row[j], 2) for row in s["ratio_x_t_over_y_t"])
-                 + " (nan: a wheel lifted off)")
+                 + " (n/a: a wheel lifted off)")
     return ok, (f"y_t more sensitive at {len(below)} of the grid's points (without lift-off); "
                 f"mean speed there {_g(lo_v)} km/h against {_g(hi_v)} km/h where x_t is, mean "
                 f"final steering {_g(lo_d)} deg against {_g(hi_d)} deg{trend}")
@@ -291,7 +291,9 @@ CLAIMS = (
 
 def verdicts(measured: dict) -> list[dict]:
     """Every claim judged on `measured` ({study name: Study.measured}); the claim `ot-spread`
-    reads both prediction studies."""
+    reads both prediction studies. NaN reads as missing (as in report.json, strict JSON), so
+    the verdicts of a run and of its report.json are the same."""
+    measured = _finite(measured)
     out = []
     for c in CLAIMS:
         if c.study == "predictions":

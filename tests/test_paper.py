@@ -278,3 +278,16 @@ def test_a_nan_tail_is_no_oscillation():
     env = np.where(t < 1.0, 0.05 * t, np.nan)
     assert int(paper.envelope_oscillations(env[None], 0.05)[0]) == 0
     assert int(paper.envelope_oscillations(np.nan_to_num(env)[None], 0.05)[0]) == 1
+
+
+def test_report_json_is_strict_and_gives_the_same_verdicts():
+    """NaN (a lifted-off grid point, a row that does not apply) is null in report.json, and
+    the verdicts recomputed from report.json are the run's."""
+    m = _measured()
+    m["sensitivity"]["sweep"].update(speeds_kmh=[20.0, 50.0], steer_deg=[8.0],
+                                     ratio_x_t_over_y_t=[[0.8], [float("nan")]])
+    text = report.render_json(m, {"size": "quick"})
+    assert "NaN" not in text
+    data = json.loads(text)
+    assert data["claims"] == report.verdicts(m) == report.verdicts(data["measured"])
+    assert "0.8/n/a" in data["claims"][3]["jaxtruck"]
