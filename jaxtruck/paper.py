@@ -142,6 +142,15 @@ def envelope_oscillations(envelope, dt: float) -> np.ndarray:
     return _oscillating(np.diff(np.asarray(envelope), axis=-1) / dt)
 
 
+def lateral_offset(x, y, x_nom, y_nom) -> np.ndarray:
+    """The offset [m] of points `(x, y)` `(W, N, T)` from the nominal ones `(W, T)` at the same
+    times, across the nominal direction of travel (positive to its left)."""
+    hx, hy = np.gradient(np.asarray(x_nom), axis=-1), np.gradient(np.asarray(y_nom), axis=-1)
+    norm = np.hypot(hx, hy)
+    dx, dy = np.asarray(x) - x_nom[:, None], np.asarray(y) - y_nom[:, None]
+    return (hx[:, None] * dy - hy[:, None] * dx) / norm[:, None]
+
+
 # ------------------------------------------------------------------ Figs 2-4
 @_timed
 def sensitivity_study(params: TruckParams, sizes: Sizes) -> Study:
@@ -279,10 +288,9 @@ def prediction_study(params: TruckParams, sizes: Sizes, scenario: str, *, seed: 
         dx = pred.state("x_s") - nominal[:, None, :, names.index("x_s")]
         dy = pred.state("y_s") - nominal[:, None, :, names.index("y_s")]
         dist = np.hypot(dx, dy)  # (W, N, T)
-        # the lateral part: across the nominal prediction's direction of travel
-        hx, hy = (np.gradient(nominal[..., names.index(k)], axis=1) for k in ("x_s", "y_s"))
-        norm = np.hypot(hx, hy)
-        lateral = (hx[:, None] * dy - hy[:, None] * dx) / norm[:, None]
+        lateral = lateral_offset(pred.state("x_s"), pred.state("y_s"),
+                                 nominal[..., names.index("x_s")],
+                                 nominal[..., names.index("y_s")])
         roll = np.degrees(np.abs(pred.state("roll_s")))
         osc = _oscillating(pred.state("roll_rate_s"))  # (W, N)
         settled = _oscillating(pred.state("roll_rate_s")[..., pred.t >= SETTLE])

@@ -291,3 +291,17 @@ def test_report_json_is_strict_and_gives_the_same_verdicts():
     data = json.loads(text)
     assert data["claims"] == report.verdicts(m) == report.verdicts(data["measured"])
     assert "0.8/n/a" in data["claims"][3]["jaxtruck"]
+
+
+def test_lateral_offset_on_a_circle():
+    """Travel anticlockwise on a circle of 50 m: a point on the 50.5 m circle at the same
+    angle lies 0.5 m to the right of the direction of travel, one 1 m ahead on the same
+    circle has (to first order) no lateral offset."""
+    a = np.linspace(0.0, 1.0, 201)[None]  # (W=1, T)
+    x, y = 50 * np.cos(a), 50 * np.sin(a)
+    out = paper.lateral_offset((50.5 * np.cos(a))[:, None], (50.5 * np.sin(a))[:, None], x, y)
+    np.testing.assert_allclose(out[0, 0, 1:-1], -0.5, atol=1e-4)
+    ahead = a + 1.0 / 50
+    out = paper.lateral_offset((50 * np.cos(ahead))[:, None], (50 * np.sin(ahead))[:, None],
+                               x, y)
+    assert np.abs(out[0, 0, 1:-1]).max() < 0.011  # the chord's sagitta, 1^2 / (2 * 50)
