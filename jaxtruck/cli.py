@@ -727,7 +727,7 @@ def _cmd_paper(args):
     import matplotlib.pyplot as plt
 
     from . import paper, report
-    from .io import _atomic, save_figure, save_npz
+    from .io import _atomic, params_to_toml, save_figure, save_npz
 
     params = _params(args)
     sizes = paper.QUICK if args.quick else paper.FULL
@@ -776,7 +776,7 @@ def _cmd_paper(args):
         pool = cf.ProcessPoolExecutor(min(args.jobs, len(stages)),
                                       mp_context=multiprocessing.get_context("spawn"),
                                       initializer=_paper_worker_init, initargs=(os.getpid(),))
-        toml = _params_toml(params)
+        toml = params_to_toml(params)
         order = sorted(stages, key=paper.STAGES_BY_COST.index)  # the longest first
         futures = {pool.submit(_paper_stage, name, toml, args.quick): name for name in order}
         for done, future in enumerate(cf.as_completed(futures), start=1):
@@ -804,7 +804,7 @@ def _cmd_paper(args):
                 "timings_s": timings, "versions": {**_versions(), "commit": _git_commit()},
                 "devices": [str(d) for d in jax.devices()],
                 "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores",
-                "params_toml": _params_toml(params), "files": list(written)}
+                "params_toml": toml, "files": list(written)}
         for fname, text in (("report.md", report.render_markdown(measured, meta)),
                             ("report.json", report.render_json(measured, meta))):
             _atomic(staging / fname, lambda fh, text=text: fh.write(text.encode()))
@@ -897,12 +897,6 @@ def _previous_files(report_json) -> set:
             and not f.startswith(".")}
 
 
-def _params_toml(params):
-    from .io import params_to_toml
-
-    return params_to_toml(params)
-
-
 def _find_suite():
     """`benchmarks/run.py` of the source checkout: next to the package (an editable install or
     a source tree), else in the working directory or one above it."""
@@ -950,12 +944,6 @@ def _host_devices(argv):
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
 
 
-def _warn_layout():
-    from .adaptation import WARN_LAYOUT
-
-    return WARN_LAYOUT
-
-
 def main(argv=None) -> int:
     import jax
 
@@ -966,6 +954,7 @@ def main(argv=None) -> int:
         _host_devices(argv)
     if argv[:1] == ["bench"]:  # all further arguments are the suite's (argparse would eat them)
         return _bench(argv[1:])
+    from .adaptation import WARN_LAYOUT
     from .params import ParameterError
     from .scenarios import SCENARIOS
     from .sensitivity import METHODS, PAPER_PARAMETERS
@@ -1068,7 +1057,7 @@ def main(argv=None) -> int:
                     "plant through the scenario without and with the ensemble-based speed "
                     "adaptation (a decision every --interval s from closed-loop predictions "
                     "over --horizon s) and print the comparison and the checks. npz layout: "
-                    + _warn_layout())
+                    + WARN_LAYOUT)
     wa.add_argument("--scenario", default="increasing-curve", choices=["increasing-curve",
                                                                       "overtake"])
     add_params(wa)

@@ -167,9 +167,6 @@ def sensitivity_study(params: TruckParams, sizes: Sizes) -> Study:
         return n[sens.wrt.index(par), :, sens.names.index(sig)]
 
     ca = "axles.trailer.C_alpha"
-    early, late = t <= 2.5, t > 2.5
-    growth = {s: _f(np.abs(series(s, ca))[late].max() / np.abs(series(s, ca))[early].max())
-              for s in ("x_t", "y_t", "x_s", "y_s")}
     peak = {s: {p: _f(np.abs(series(s, p)).max()) for p in sens.wrt}
             for s in ("x_t", "y_t", "roll_s", "yaw_s", "roll_t", "yaw_t")}
     # periodicity of the roll sensitivity to I_xx,s: its extrema, the sign changes of its rate
@@ -184,7 +181,6 @@ def sensitivity_study(params: TruckParams, sizes: Sizes) -> Study:
     roll = np.abs(np.asarray(sens.signals)[:, sens.names.index("roll_s")])
     corr = _f(np.corrcoef(izz_roll, roll)[0, 1])
     measured = {
-        "planar_growth_late_over_early": growth,
         "peak_x_t_over_y_t_C_alpha": peak["x_t"][ca] / peak["y_t"][ca],
         "peak": {k: {p: (np.degrees(v) if k.startswith(("roll", "yaw")) else v)
                      for p, v in d.items()} for k, d in peak.items()},
@@ -201,34 +197,32 @@ def sensitivity_study(params: TruckParams, sizes: Sizes) -> Study:
                   sweep_steer_deg=np.asarray(sizes.sweep_steer_deg),
                   sweep_ratio_x_t_y_t=ratio, sweep_lift_off=lifted)
     ok = ~lifted
-    below = [(sizes.sweep_speeds_kmh[i], sizes.sweep_steer_deg[j])
-             for i, j in zip(*np.nonzero(ok & (ratio < 1)))]
+    speeds, steer = np.meshgrid(sizes.sweep_speeds_kmh, sizes.sweep_steer_deg, indexing="ij")
+    y_more, x_more = ok & (ratio < 1), ok & (ratio >= 1)
+
+    def mean(a, where):
+        return float(a[where].mean()) if where.any() else None
+
     planar = np.asarray(sweep.peak)  # (S, D, 4): x_t, y_t, x_s, y_s
-    rises = [bool(planar[i, j + 1, k] > planar[i, j, k])
-             for i in range(planar.shape[0]) for j in range(planar.shape[1] - 1)
-             for k in range(planar.shape[2]) if ok[i, j] and ok[i, j + 1]]
+    both_ok = (ok[:, 1:] & ok[:, :-1])[..., None] & np.ones(planar.shape[-1], bool)
+    rises = np.diff(planar, axis=1) > 0  # from one final angle to the next
+    at = {v: k for k, v in enumerate(sizes.sweep_speeds_kmh)}
+    d8 = {v: k for k, v in enumerate(sizes.sweep_steer_deg)}.get(8.0)
     measured["growth_with_steering"] = {
-        "rising_steps": int(sum(rises)), "steps": len(rises),
-        "at_50_kmh": ({sig: [_f(v) for v in planar[list(sizes.sweep_speeds_kmh).index(50.0),
-                                                    :, k]]
-                       for k, sig in enumerate(sweep.signals)}
-                      if 50.0 in sizes.sweep_speeds_kmh else None)}
-    measured["lift_off_at_paper_point"] = (
-        bool(lifted[list(sizes.sweep_speeds_kmh).index(50.0),
-                    list(sizes.sweep_steer_deg).index(8.0)])
-        if 50.0 in sizes.sweep_speeds_kmh and 8.0 in sizes.sweep_steer_deg else None)
+        "rising_steps": int(rises[both_ok].sum()), "steps": int(both_ok.sum()),
+        "at_50_kmh": ({sig: planar[at[50.0], :, k].tolist()
+                       for k, sig in enumerate(sweep.signals)} if 50.0 in at else None)}
+    measured["lift_off_at_paper_point"] = (bool(lifted[at[50.0], d8])
+                                           if 50.0 in at and d8 is not None else None)
     measured["sweep"] = {
         "ratio_x_t_over_y_t": np.where(ok, ratio, np.nan).tolist(),
         "speeds_kmh": list(sizes.sweep_speeds_kmh), "steer_deg": list(sizes.sweep_steer_deg),
-        "lift_off": lifted.tolist(), "points_y_t_more_sensitive": below,
-        "mean_speed_kmh_y_t_more": (float(np.mean([b[0] for b in below])) if below else None),
-        "mean_speed_kmh_x_t_more": float(np.mean(
-            [sizes.sweep_speeds_kmh[i] for i, j in zip(*np.nonzero(ok & (ratio >= 1)))]))
-        if np.any(ok & (ratio >= 1)) else None,
-        "mean_steer_deg_y_t_more": (float(np.mean([b[1] for b in below])) if below else None),
-        "mean_steer_deg_x_t_more": float(np.mean(
-            [sizes.sweep_steer_deg[j] for i, j in zip(*np.nonzero(ok & (ratio >= 1)))]))
-        if np.any(ok & (ratio >= 1)) else None,
+        "lift_off": lifted.tolist(),
+        "points_y_t_more_sensitive": np.stack([speeds[y_more], steer[y_more]], 1).tolist(),
+        "mean_speed_kmh_y_t_more": mean(speeds, y_more),
+        "mean_speed_kmh_x_t_more": mean(speeds, x_more),
+        "mean_steer_deg_y_t_more": mean(steer, y_more),
+        "mean_steer_deg_x_t_more": mean(steer, x_more),
     }
     if sizes.rank:
         ranked = importance(sensitivities(ramp_steer(), params, params.leaf_names()))
