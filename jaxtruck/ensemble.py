@@ -23,6 +23,7 @@ re-initialised horizon predictions (its section V-B, Figs 5 and 6).
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import diffrax as dfx
 import equinox as eqx
@@ -84,40 +85,85 @@ def _mask(tree, failed):
     return jax.tree.map(nan_if_failed, tree)
 
 
+class _Packing(NamedTuple):
+    """How `_pack` laid a batch pytree out: its treedef, the dtypes of the packed arrays, and
+    per leaf (dtype, first column, shape without the sample axis). Static (hashable)."""
+
+    treedef: object
+    dtypes: tuple
+    leaves: tuple
+
+
+def _pack(tree) -> tuple[tuple[np.ndarray, ...], _Packing]:
+    """Host pytree whose leaves share a leading sample axis N -> one `(N, K)` array per dtype
+    and its `_Packing`. A chunk then crosses to the devices as a few arrays instead of one per
+    parameter (46 for `TruckParams`): each transfer and each argument of a jitted call costs
+    tens of microseconds on the host, about 2 ms per chunk in all, 10 % of the paper's window
+    (`benchmarks/README.md`)."""
+    leaves, treedef = jax.tree.flatten(tree)
+    n = np.shape(leaves[0])[0]
+    groups, where = {}, []
+    for a in leaves:
+        a = np.asarray(a)
+        cols = groups.setdefault(a.dtype.str, [])
+        where.append((a.dtype.str, sum(c.shape[1] for c in cols), a.shape[1:]))
+        cols.append(a.reshape(n, -1))
+    dtypes = tuple(sorted(groups))
+    arrays = tuple(np.concatenate(groups[d], 1) for d in dtypes)
+    return arrays, _Packing(treedef, dtypes, tuple(where))
+
+
+def _unpack(arrays, packing: _Packing):
+    """The pytree of `_pack`, from its arrays (traced; any leading axes, e.g. none per sample
+    under `vmap`)."""
+    by = dict(zip(packing.dtypes, arrays))
+    leaves = []
+    for d, start, shape in packing.leaves:
+        a = by[d]
+        size = int(np.prod(shape, dtype=int))
+        leaves.append(a[..., start:start + size].reshape(a.shape[:-1] + shape))
+    return jax.tree.unflatten(packing.treedef, leaves)
+
+
 @eqx.filter_jit
-def _batch(mesh, model, scenario, controller, params, valid, x0, ts, solve, summary):
-    """The jitted, optionally sharded, vmapped `simulate` of one chunk."""
+def _batch(mesh, model, scenario, controller, packing, packed, valid, x0, ts, solve, summary):
+    """The jitted, optionally sharded, vmapped `simulate` of one chunk (parameters packed by
+    `_pack`)."""
     dyn, static = eqx.partition((model, scenario, controller), eqx.is_array)
 
-    def local(dyn, params, valid, x0, ts):
+    def local(dyn, packed, valid, x0, ts):
         model, scenario, controller = eqx.combine(dyn, static)
 
-        def one(p, ok, x0, ts):
+        def one(packed, ok, x0, ts):
+            p = _unpack(packed, packing)
             traj = simulate(model, scenario, p, x0=x0, ts=ts, controller=controller,
                             throw=False, validate=False, **solve)
             status = status_code(traj, ok)
             out = traj if summary is None else summary(traj, p)
             return _mask(out, status != 0), status
 
-        return jax.vmap(one)(params, valid, x0, ts)
+        return jax.vmap(one)(packed, valid, x0, ts)
 
     if mesh is None:
-        return local(dyn, params, valid, x0, ts)
+        return local(dyn, packed, valid, x0, ts)
     spec = PartitionSpec(AXIS)
     # check_vma=False: the solver's while loops hold per-device values that shard_map's
     # replication check cannot follow; every output is per-sample (sharded) anyway
     return jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), spec, spec, spec, spec),
-                         out_specs=spec, check_vma=False)(dyn, params, valid, x0, ts)
+                         out_specs=spec, check_vma=False)(dyn, packed, valid, x0, ts)
 
 
 @eqx.filter_jit
-def _valid(params):
-    return jax.vmap(lambda p: p.is_valid())(params)
-
-
-@eqx.filter_jit
-def _initial_states(scenario, params):
-    return jax.vmap(scenario.initial_state)(params)
+def _prepare(scenario, packing, packed, x0):
+    """One call for what precedes the solves: each sample's validity, out-of-range samples
+    replaced by the first valid one (so they never run as NaN parameters that would hold the
+    batch to max_steps; they are masked after), and the initial states when `x0` is None."""
+    valid = jax.vmap(lambda a: _unpack(a, packing).is_valid())(packed)
+    first = jnp.argmax(valid)
+    packed = tuple(jnp.where(valid[:, None], a, a[first]) for a in packed)
+    if x0 is None:
+        x0 = jax.vmap(lambda a: scenario.initial_state(_unpack(a, packing)))(packed)
+    return valid, packed, x0
 
 
 @eqx.filter_jit
@@ -138,6 +184,8 @@ def put_sharded(tree, mesh: Mesh | None):
     if mesh is None:
         return tree
     sharding = NamedSharding(mesh, PartitionSpec(AXIS))
+    if jax.process_count() == 1:  # one batched transfer
+        return jax.device_put(jax.tree.map(np.asarray, tree), sharding)
 
     def put(a):
         a = np.asarray(a)
@@ -207,18 +255,12 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
         raise ValueError(f"rollout: chunk_size must be >= 1, got {chunk_size}")
     # out-of-range samples run as the first valid one (so never as NaN parameters that would
     # hold the batch to max_steps), and are masked after
-    params = jax.device_get(params)
-    valid = np.asarray(_valid(params))
+    packed, packing = _pack(jax.device_get(params))
+    valid, packed, x0 = jax.device_get(_prepare(scenario, packing, packed, x0))
     if not valid.any():  # nothing to run
         raise ValueError("rollout: every sample's parameters are out of range (non-finite, or "
                          "violating TruckParams.validate's rules); TruckParams.validate() on one "
                          "of them names the parameter")
-    if not valid.all():
-        first = int(np.argmax(valid))
-        params = jax.tree.map(
-            lambda a: np.where(valid.reshape((-1,) + (1,) * (a.ndim - 1)), a, a[first]), params)
-    if x0 is None:
-        x0 = _initial_states(scenario, params)
     x0 = np.broadcast_to(np.asarray(x0), (n,) + np.shape(x0)[-1:])
     ts = scenario.save_times() if ts is None else ts
     ts = np.broadcast_to(np.asarray(ts, x0.dtype), (n,) + np.shape(ts)[-1:])
@@ -230,13 +272,17 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     mesh = device_mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
-    batch = (params, valid, x0, ts)
+    batch = (packed, valid, x0, ts)
     bar = _Progress(n, progress)
     parts = []
     for start in range(0, n, chunk):
-        idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad with the last sample
-        piece = put_sharded(jax.tree.map(lambda a: np.asarray(a)[idx], batch), mesh)
-        out = to_host(_batch(mesh, model, scenario, controller, *piece, solve, summary))
+        if start == 0 and chunk == n:  # one chunk, no padding: no copy
+            piece = batch
+        else:
+            idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad with the last
+            piece = jax.tree.map(lambda a: np.asarray(a)[idx], batch)
+        out = to_host(_batch(mesh, model, scenario, controller, packing,
+                             *put_sharded(piece, mesh), solve, summary))
         parts.append(jax.tree.map(lambda a: a[:min(chunk, n - start)], out))
         bar(min(start + chunk, n))
     traj, status = (parts[0] if len(parts) == 1 else
