@@ -177,13 +177,16 @@ def check_fixed_steps(ts, dt0: float, fixed_steps: int) -> None:
     step grid ts[0] + k dt0, k = 0 ... fixed_steps, of `simulate(..., fixed_steps=...)`.
     Traced `ts` are not checked (they cannot be read while tracing)."""
     try:
-        t = np.asarray(ts, dtype=float)
+        t = np.asarray(ts)
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
         return
-    t = t.reshape(-1, t.shape[-1])
+    # times held in float32 are off the grid by their rounding (about 4e-6 steps at step 100)
+    eps = np.finfo(t.dtype).eps if np.issubdtype(t.dtype, np.floating) else 0.0
+    tol = max(1e-6, 8.0 * eps * fixed_steps)
+    t = t.astype(float).reshape(-1, t.shape[-1])
     k = (t - t[:, :1]) / dt0
     off = np.abs(k - np.round(k)).max()
-    if off > 1e-6 or k.max() > fixed_steps + 1e-6 or k.min() < -1e-6:
+    if off > tol or k.max() > fixed_steps + tol or k.min() < -tol:
         raise ValueError(
             f"simulate: with fixed_steps={fixed_steps} and dt0={dt0} s the save times ts [s] "
             f"must lie on the step grid ts[0] + k dt0, k = 0..{fixed_steps} (got times "

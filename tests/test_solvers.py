@@ -110,3 +110,18 @@ def test_scan_path_rejects_save_times_off_its_grid():
     ps = parameter_sets(p, ("trailer.m",), jnp.array([[3.0e4]]))
     with pytest.raises(ValueError, match="step grid"):  # the scenario's 0.01 s save times
         rollout(m, sc, ps, solver=jt.RK4(), dt0=0.05, fixed_steps=20)
+
+
+def test_scan_grid_check_allows_float32_rounding_only():
+    """Save times held in float32 are off the step grid by their rounding (several 1e-6
+    steps at step 100): accepted; half a step off is still an error."""
+    from jaxtruck.simulate import check_fixed_steps
+
+    ts = np.linspace(0.0, 5.0, 101)
+    check_fixed_steps(ts.astype(np.float32), 0.05, 100)
+    k = np.abs((ts.astype(np.float32).astype(float)) / 0.05 - np.arange(101)).max()
+    assert k > 1e-6  # (the float64 tolerance would reject these)
+    off = ts.copy()
+    off[60] += 0.025  # half a step
+    with pytest.raises(ValueError, match="step grid"):
+        check_fixed_steps(off.astype(np.float32), 0.05, 100)
