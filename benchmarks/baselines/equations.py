@@ -112,16 +112,24 @@ def _matvec(M, v):
     return tuple(_dot(row, v) for row in M)
 
 
-def rhs(x, u, p, ops=MathOps):
+def constant_terms(p) -> tuple:
+    """What `rhs` derives from the parameters alone (the axle groups' values and the static
+    preloads): computed once per rollout by the SciPy baseline, as a user would hoist it out
+    of the right-hand side (9 % of its time per call otherwise)."""
+    return [_group(p, q) for q in p["groups"]], static_preloads(p)
+
+
+def rhs(x, u, p, ops=MathOps, constants=None):
     """x' (a list of 24 + ...) of the state `x` (jaxtruck's `STATE_NAMES` order) and input
-    `u = (delta_f, kappa_left, kappa_right)`, for the parameter dict `p`."""
+    `u = (delta_f, kappa_left, kappa_right)`, for the parameter dict `p`; `constants` =
+    `constant_terms(p)` when precomputed."""
     vx, vy = x[0], x[1]
     delta, kap_l, kap_r = u[0], u[1], u[2]
     g, h_H = p["g"], p["h_H"]
     art = x[14] - x[17]
     c_art, s_art = ops.cos(art), ops.sin(art)
     c_d, s_d = ops.cos(delta), ops.sin(delta)
-    groups, F0 = [_group(p, q) for q in p["groups"]], static_preloads(p)
+    groups, F0 = constant_terms(p) if constants is None else constants
 
     Mb, fb = [], []
     for b, unit in enumerate(("tractor", "trailer")):

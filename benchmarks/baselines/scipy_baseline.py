@@ -5,7 +5,7 @@ loop of rollouts (what a NumPy user of the model would write)."""
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .equations import rhs
+from .equations import constant_terms, rhs
 
 
 def ramp_inputs(delta_final: float, ramp_time: float, kappa: float):
@@ -18,8 +18,9 @@ def ramp_inputs(delta_final: float, ramp_time: float, kappa: float):
 
 def rollout(p: dict, x0, inputs, ts, *, rtol=1e-6, atol=1e-8, method="RK45"):
     """States `(len(ts), n)` at the times `ts` and the number of right-hand-side calls."""
-    sol = solve_ivp(lambda t, x: rhs(x, inputs(t), p), (ts[0], ts[-1]), np.asarray(x0, float),
-                    method=method, t_eval=ts, rtol=rtol, atol=atol)
+    c = constant_terms(p)
+    sol = solve_ivp(lambda t, x: rhs(x, inputs(t), p, constants=c), (ts[0], ts[-1]),
+                    np.asarray(x0, float), method=method, t_eval=ts, rtol=rtol, atol=atol)
     if not sol.success:
         raise RuntimeError(f"solve_ivp failed: {sol.message}")
     return sol.y.T, sol.nfev
