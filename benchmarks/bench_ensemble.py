@@ -17,8 +17,9 @@ Cases (eps = 15 %, the paper's six parameters, seed 0):
 
 On a GPU machine: `benchmarks/gpu.sh` (throughput up to 1e6 samples, float64 and float32).
 
-The host devices are made with XLA_FLAGS=--xla_force_host_platform_device_count=<devices>
-(set here before JAX is imported, unless XLA_FLAGS is already set). Prints one JSON object.
+The host devices are made with XLA_FLAGS=--xla_force_host_platform_device_count=<devices>,
+and XLA's YNNPACK fusions for dots are off unless --ynn-dots (`jaxtruck.host.host_flags`, set
+here before JAX starts; what XLA_FLAGS already sets wins). Prints one JSON object.
 """
 
 import argparse
@@ -42,9 +43,14 @@ ap.add_argument("--skip-study", action="store_true")
 ap.add_argument("--skip-throughput", action="store_true")
 ap.add_argument("--save-window", help=argparse.SUPPRESS)  # float32 child: write x here
 ap.add_argument("--values", help=argparse.SUPPRESS)  # float32 child: the parent's samples
+ap.add_argument("--ynn-dots", action="store_true",
+                help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets it: "
+                     "jaxtruck.host)")
 args = ap.parse_args()
-if "XLA_FLAGS" not in os.environ and args.devices > 1:
-    os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={args.devices}"
+from jaxtruck.host import host_flags  # noqa: E402 (importing jaxtruck does not start JAX)
+
+
+os.environ["XLA_FLAGS"] = host_flags(args.devices, ynn_dots=args.ynn_dots)
 
 sys.path.insert(0, str(Path(__file__).parent))
 import jax

@@ -20,7 +20,17 @@ sys.path.insert(0, str(Path(__file__).parent))
 ap = argparse.ArgumentParser()
 ap.add_argument("--float32", action="store_true")
 ap.add_argument("--repeats", type=int, default=5)
+ap.add_argument("--ynn-dots", action="store_true",
+                help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets it: "
+                     "jaxtruck.host)")
 args = ap.parse_args()
+
+import os  # noqa: E402
+
+from jaxtruck.host import host_flags  # noqa: E402 (importing jaxtruck does not start JAX)
+
+
+os.environ["XLA_FLAGS"] = host_flags(ynn_dots=args.ynn_dots)
 
 import jax
 

@@ -20,8 +20,9 @@ paper's six trailer parameters uniformly by +-15 %. Errors are the largest over 
 states of |x - x_ref| / (range of that state in x_ref), against a Dopri8 solve at rtol = atol =
 1e-12 (checked against CVODES at 1e-12: `reference_agreement`).
 
-Host devices: XLA_FLAGS=--xla_force_host_platform_device_count=<devices> is set here before
-JAX is imported (unless XLA_FLAGS is already set); the 1-device cases use the first of them.
+XLA_FLAGS are set here before JAX starts, by `jaxtruck.host.host_flags` (what XLA_FLAGS already
+sets wins): <devices> host devices (the 1-device cases use the first of them), and XLA's
+YNNPACK fusions for dots off unless --ynn-dots.
 """
 
 import argparse
@@ -49,9 +50,14 @@ ap.add_argument("--out", help="also write the JSON here (atomically)")
 ap.add_argument("--float32", action="store_true",
                 help="run in float32 (default float64; the float32 case then is skipped)")
 ap.add_argument("--save", help=argparse.SUPPRESS)  # child: write its window states here
+ap.add_argument("--ynn-dots", action="store_true",
+                help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets it: "
+                     "jaxtruck.host)")
 args = ap.parse_args()
-if "XLA_FLAGS" not in os.environ and args.devices > 1:
-    os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={args.devices}"
+from jaxtruck.host import host_flags  # noqa: E402 (importing jaxtruck does not start JAX)
+
+
+os.environ["XLA_FLAGS"] = host_flags(args.devices, ynn_dots=args.ynn_dots)
 CASES = set(args.cases.split(","))
 if args.float32 and not CASES <= {"window", "throughput", "flops", "window_child"}:
     ap.error("--float32 runs the window, throughput and flops cases only (the others measure "

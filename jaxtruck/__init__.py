@@ -8,6 +8,7 @@ from . import (
     distributions as distributions,
     ensemble as ensemble,
     forces as forces,
+    host as host,
     kinematics as kinematics,
     paths as paths,
     propagation as propagation,
@@ -28,6 +29,7 @@ from .controllers import (
     SpeedLimited as SpeedLimited,
     SteerWithSpeedControl as SteerWithSpeedControl,
 )
+from .host import configure_host as configure_host
 from .io import (
     load_params as load_params,
     params_from_toml as params_from_toml,

@@ -926,22 +926,27 @@ def _bench(suite_args) -> int:
 
 
 def _host_devices(argv):
-    """`predict` shards its samples over host devices, one per core by default (one CPU device
-    uses one core for this workload). XLA reads the flag when the backend starts, which
-    importing jaxtruck does not do; an XLA_FLAGS set by the user wins."""
+    """The CPU backend's settings (`host.configure_host`), before JAX starts it: `predict`,
+    `warn` and `paper` shard their samples over host devices, one per core by default (one
+    CPU device uses one core for this workload); every command keeps the model's small dots
+    out of YNNPACK. An XLA_FLAGS set by the user wins. (An in-process caller of main() whose
+    backend already runs keeps its settings; the environment keeps the flags for the
+    processes it starts later.)"""
     import os
 
-    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    for i, a in enumerate(argv):
-        if a == "--devices" or a.startswith("--devices="):
-            v = a.split("=", 1)[1] if "=" in a else (argv[i + 1] if i + 1 < len(argv) else "")
-            n = int(v) if v.isdigit() else 0
-            if n < 1:
-                raise SystemExit(f"jaxtruck: error: --devices must be an integer >= 1, got {v!r}")
-    flags = os.environ.get("XLA_FLAGS", "")  # (this process's environment: in-process callers
-    # of main() keep the flag for the processes they start later)
-    if "xla_force_host_platform_device_count" not in flags and n > 1:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+    from .host import host_flags
+
+    n = None
+    if argv[:1] in (["predict"], ["warn"], ["paper"]):
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        for i, a in enumerate(argv):
+            if a == "--devices" or a.startswith("--devices="):
+                v = a.split("=", 1)[1] if "=" in a else (argv[i + 1] if i + 1 < len(argv) else "")
+                n = int(v) if v.isdigit() else 0
+                if n < 1:
+                    raise SystemExit(f"jaxtruck: error: --devices must be an integer >= 1, got "
+                                     f"{v!r}")
+    os.environ["XLA_FLAGS"] = host_flags(n)
 
 
 def main(argv=None) -> int:
@@ -950,8 +955,7 @@ def main(argv=None) -> int:
     # float64 is the reference; it must be in force before any array of the package is made
     argv = sys.argv[1:] if argv is None else list(argv)
     jax.config.update("jax_enable_x64", "--float32" not in argv)
-    if argv[:1] in (["predict"], ["warn"], ["paper"]):
-        _host_devices(argv)
+    _host_devices(argv)
     if argv[:1] == ["bench"]:  # all further arguments are the suite's (argparse would eat them)
         return _bench(argv[1:])
     from .adaptation import WARN_LAYOUT

@@ -41,6 +41,8 @@ ALLOWED = {
     "report": set(),
     "plotting": set(),
     "solvers": set(),
+    # settings of XLA's CPU backend (before JAX starts it)
+    "host": set(),
 }
 
 

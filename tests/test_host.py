@@ -1,0 +1,73 @@
+"""`jaxtruck.host`: XLA_FLAGS for the CPU backend, set before JAX starts it."""
+
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxtruck as jt
+from jaxtruck.ensemble import parameter_sets, rollout
+from jaxtruck.host import DEVICES_FLAG, YNN_FLAG, _jaxlib_knows, configure_host, host_flags
+
+
+def test_flags_the_user_set_win():
+    mine = f"{DEVICES_FLAG}=3 {YNN_FLAG}=dot"
+    assert host_flags(2, flags=mine) == mine
+    assert host_flags(1, flags="") in ("", f"{YNN_FLAG}=")  # one device: no count
+    assert host_flags(2, ynn_dots=True, flags="--xla_cpu_enable_fast_math=false") == (
+        f"--xla_cpu_enable_fast_math=false {DEVICES_FLAG}=2")
+    with pytest.raises(ValueError, match="devices must be an integer >= 1"):
+        host_flags(0, flags="")
+
+
+def test_flag_detection_reads_this_jaxlib():
+    assert _jaxlib_knows(DEVICES_FLAG)
+    assert not _jaxlib_knows("--xla_cpu_no_such_flag_in_any_jaxlib")
+
+
+def test_configure_after_the_backend_started_is_an_error():
+    jnp.ones(1).block_until_ready()  # (the backend runs in the test process)
+    before = os.environ.get("XLA_FLAGS")
+    with pytest.raises(RuntimeError, match="already started"):
+        configure_host(2)
+    assert os.environ.get("XLA_FLAGS") == before
+
+
+_CHILD = """
+import sys, numpy as np, jax
+jax.config.update("jax_enable_x64", True)
+import jaxtruck as jt
+from jaxtruck.ensemble import parameter_sets, rollout
+flags = jt.configure_host(2)
+sc = jt.Scenario(name="r", duration=1.0, speed=50 / 3.6, controller=jt.OpenLoop(
+    steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
+p = jt.TruckParams.nominal()
+ps = parameter_sets(p, ("trailer.m", "trailer.h"), np.array([[3.0e4, 2.0], [4.0e4, 2.3]] * 2))
+ens = rollout(jt.TractorSemitrailer(), sc, ps, solver=jt.RK4(), dt0=0.05, fixed_steps=20)
+np.savez(sys.argv[1], x=ens.trajectory.x, devices=jax.device_count(), flags=flags)
+"""
+
+
+def test_configured_process_gets_its_devices_and_the_same_states(tmp_path):
+    """A fresh process that calls `configure_host(2)` first has two devices (and, where this
+    jaxlib knows the flag, the YNNPACK setting), and its sharded ensemble's states equal this
+    process's (XLA's defaults, one device) to rounding."""
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    out = tmp_path / "child.npz"
+    subprocess.run([sys.executable, "-c", _CHILD, str(out)], env=env, check=True, timeout=300)
+    child = np.load(out)
+    assert int(child["devices"]) == 2
+    assert (YNN_FLAG in str(child["flags"])) == _jaxlib_knows(YNN_FLAG)
+    sc = jt.Scenario(name="r", duration=1.0, speed=50 / 3.6, controller=jt.OpenLoop(
+        steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
+    ps = parameter_sets(jt.TruckParams.nominal(), ("trailer.m", "trailer.h"),
+                        jnp.array([[3.0e4, 2.0], [4.0e4, 2.3]] * 2))
+    ens = rollout(jt.TractorSemitrailer(), sc, ps, solver=jt.RK4(), dt0=0.05, fixed_steps=20,
+                  devices=jax.devices()[:1])
+    x = np.asarray(ens.trajectory.x)
+    assert np.all(np.isfinite(x)) and np.abs(x[:, -1, 1]).max() > 1e-3  # it did steer
+    np.testing.assert_allclose(child["x"], x, rtol=1e-12, atol=1e-12)
