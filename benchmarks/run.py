@@ -502,6 +502,7 @@ def case_float32():
         path = os.path.join(d, "f32.npz")
         cmd = [sys.executable, __file__, "--float32", "--cases", "window_child", "--save", path,
                "--repeats", str(args.repeats), "--devices", str(args.devices)]
+        cmd += ["--ynn-dots"] if args.ynn_dots else []
         proc = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
         if proc.returncode != 0:
             return {"failed": proc.stderr[-2000:]}
@@ -552,7 +553,8 @@ def case_compile_cache():
                           ("cache, warm", {"JAX_COMPILATION_CACHE_DIR": d,
                                            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
                                            "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"})):
-            e = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+            # one device, the YNNPACK setting of this run
+            e = dict(os.environ, XLA_FLAGS=host_flags(ynn_dots=args.ynn_dots, flags=""))
             e.update(env)
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                   env=e)

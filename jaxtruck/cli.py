@@ -955,9 +955,9 @@ def main(argv=None) -> int:
     # float64 is the reference; it must be in force before any array of the package is made
     argv = sys.argv[1:] if argv is None else list(argv)
     jax.config.update("jax_enable_x64", "--float32" not in argv)
+    if argv[:1] == ["bench"]:  # all further arguments are the suite's (argparse would eat them;
+        return _bench(argv[1:])  # the suite sets its own XLA flags, --ynn-dots included)
     _host_devices(argv)
-    if argv[:1] == ["bench"]:  # all further arguments are the suite's (argparse would eat them)
-        return _bench(argv[1:])
     from .adaptation import WARN_LAYOUT
     from .params import ParameterError
     from .scenarios import SCENARIOS

@@ -97,7 +97,7 @@ class _Packing(NamedTuple):
 def _pack(tree) -> tuple[tuple[np.ndarray, ...], _Packing]:
     """Host pytree whose leaves share a leading sample axis N -> one `(N, K)` array per dtype
     and its `_Packing`. A chunk then crosses to the devices as a few arrays instead of one per
-    parameter (46 for `TruckParams`): each transfer and each argument of a jitted call costs
+    parameter (43 for `TruckParams`): each transfer and each argument of a jitted call costs
     tens of microseconds on the host, about 2 ms per chunk in all, 10 % of the paper's window
     (`benchmarks/README.md`)."""
     leaves, treedef = jax.tree.flatten(tree)

@@ -180,10 +180,11 @@ def check_fixed_steps(ts, dt0: float, fixed_steps: int) -> None:
         t = np.asarray(ts)
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
         return
-    # times held in float32 are off the grid by their rounding (about 4e-6 steps at step 100)
+    # times held in float32 are off the grid by their rounding, |t| eps / 2 each (about 4e-6
+    # steps at t = 5 s, dt0 = 0.05 s); capped at a quarter step, which no grid survives
     eps = np.finfo(t.dtype).eps if np.issubdtype(t.dtype, np.floating) else 0.0
-    tol = max(1e-6, 8.0 * eps * fixed_steps)
     t = t.astype(float).reshape(-1, t.shape[-1])
+    tol = min(0.25, max(1e-6, 4.0 * eps * (fixed_steps + 2.0 * np.abs(t).max() / dt0)))
     k = (t - t[:, :1]) / dt0
     off = np.abs(k - np.round(k)).max()
     if off > tol or k.max() > fixed_steps + tol or k.min() < -tol:

@@ -121,6 +121,8 @@ def test_scan_grid_check_allows_float32_rounding_only():
     check_fixed_steps(ts.astype(np.float32), 0.05, 100)
     k = np.abs((ts.astype(np.float32).astype(float)) / 0.05 - np.arange(101)).max()
     assert k > 1e-6  # (the float64 tolerance would reject these)
+    late = 100.0 + ts  # (a window late in a run: larger times round by more)
+    check_fixed_steps(late.astype(np.float32), 0.05, 100)
     off = ts.copy()
     off[60] += 0.025  # half a step
     with pytest.raises(ValueError, match="step grid"):
