@@ -21,6 +21,21 @@ def _count(name, duration, **kw):
 jax.monitoring.register_event_duration_secs_listener(_count)
 
 
+def add_host_arguments(ap) -> None:
+    """The `--ynn-dots` switch every benchmark takes (`set_host_flags`)."""
+    ap.add_argument("--ynn-dots", action="store_true",
+                    help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets "
+                         "it: jaxtruck.host)")
+
+
+def set_host_flags(args, devices: int | None = None) -> None:
+    """XLA_FLAGS for this process (`jaxtruck.host.host_flags`: `devices` host devices, YNNPACK
+    for dots unless --ynn-dots), before JAX starts its backend (importing it does not)."""
+    from jaxtruck.host import host_flags
+
+    os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=args.ynn_dots)
+
+
 def machine() -> dict:
     import diffrax
     import equinox

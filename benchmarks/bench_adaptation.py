@@ -28,19 +28,15 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--samples", type=int, default=100)
 ap.add_argument("--repeats", type=int, default=5)
 ap.add_argument("--float32", action="store_true")
-ap.add_argument("--ynn-dots", action="store_true",
-                help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets it: "
-                     "jaxtruck.host)")
-args = ap.parse_args()
-
-import os  # noqa: E402
-
-from jaxtruck.host import host_flags  # noqa: E402 (importing jaxtruck does not start JAX)
-
-
-os.environ["XLA_FLAGS"] = host_flags(ynn_dots=args.ynn_dots)
-
 sys.path.insert(0, str(Path(__file__).parent))
+import _harness  # noqa: E402 (before JAX starts: importing jax does not start it)
+
+
+_harness.add_host_arguments(ap)
+args = ap.parse_args()
+_harness.set_host_flags(args)
+
+
 import jax
 
 

@@ -43,16 +43,14 @@ ap.add_argument("--skip-study", action="store_true")
 ap.add_argument("--skip-throughput", action="store_true")
 ap.add_argument("--save-window", help=argparse.SUPPRESS)  # float32 child: write x here
 ap.add_argument("--values", help=argparse.SUPPRESS)  # float32 child: the parent's samples
-ap.add_argument("--ynn-dots", action="store_true",
-                help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets it: "
-                     "jaxtruck.host)")
-args = ap.parse_args()
-from jaxtruck.host import host_flags  # noqa: E402 (importing jaxtruck does not start JAX)
-
-
-os.environ["XLA_FLAGS"] = host_flags(args.devices, ynn_dots=args.ynn_dots)
-
 sys.path.insert(0, str(Path(__file__).parent))
+import _harness  # noqa: E402 (before JAX starts: importing jax does not start it)
+
+
+_harness.add_host_arguments(ap)
+args = ap.parse_args()
+_harness.set_host_flags(args, args.devices)
+
 import jax
 
 

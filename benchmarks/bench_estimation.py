@@ -33,17 +33,13 @@ ap.add_argument("--methods", default="lm,lbfgs,adam")
 ap.add_argument("--losses", default="output-error,multiple-shooting")
 ap.add_argument("--segment", type=float, default=2.0)
 ap.add_argument("--repeats", type=int, default=5)
-ap.add_argument("--ynn-dots", action="store_true",
-                help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets it: "
-                     "jaxtruck.host)")
+import _harness  # noqa: E402 (before JAX starts: importing jax does not start it)
+
+
+_harness.add_host_arguments(ap)
 args = ap.parse_args()
+_harness.set_host_flags(args)
 
-import os  # noqa: E402
-
-from jaxtruck.host import host_flags  # noqa: E402 (importing jaxtruck does not start JAX)
-
-
-os.environ["XLA_FLAGS"] = host_flags(ynn_dots=args.ynn_dots)
 
 import jax
 

@@ -50,25 +50,22 @@ ap.add_argument("--out", help="also write the JSON here (atomically)")
 ap.add_argument("--float32", action="store_true",
                 help="run in float32 (default float64; the float32 case then is skipped)")
 ap.add_argument("--save", help=argparse.SUPPRESS)  # child: write its window states here
-ap.add_argument("--ynn-dots", action="store_true",
-                help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets it: "
-                     "jaxtruck.host)")
+sys.path.insert(0, str(Path(__file__).parent))
+import _harness  # noqa: E402 (before JAX starts: importing jax does not start it)
+
+
+_harness.add_host_arguments(ap)
 args = ap.parse_args()
-from jaxtruck.host import host_flags  # noqa: E402 (importing jaxtruck does not start JAX)
-
-
-os.environ["XLA_FLAGS"] = host_flags(args.devices, ynn_dots=args.ynn_dots)
+_harness.set_host_flags(args, args.devices)
 CASES = set(args.cases.split(","))
 if args.float32 and not CASES <= {"window", "throughput", "flops", "window_child"}:
     ap.error("--float32 runs the window, throughput and flops cases only (the others measure "
              "errors against a float64 reference: the float32 case of a float64 run does that)")
 
-sys.path.insert(0, str(Path(__file__).parent))
 import jax  # noqa: E402
 
 
 jax.config.update("jax_enable_x64", not args.float32)
-import _harness  # noqa: E402
 import diffrax as dfx  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
@@ -554,6 +551,8 @@ def case_compile_cache():
                                            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
                                            "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"})):
             # one device, the YNNPACK setting of this run
+            from jaxtruck.host import host_flags
+
             e = dict(os.environ, XLA_FLAGS=host_flags(ynn_dots=args.ynn_dots, flags=""))
             e.update(env)
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

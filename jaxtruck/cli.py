@@ -925,7 +925,7 @@ def _bench(suite_args) -> int:
     return subprocess.call([sys.executable, str(suite), *suite_args])
 
 
-def _host_devices(argv):
+def _host_settings(argv):
     """The CPU backend's settings (`host.configure_host`), before JAX starts it: `predict`,
     `warn` and `paper` shard their samples over host devices, one per core by default (one
     CPU device uses one core for this workload); every command keeps the model's small dots
@@ -957,7 +957,7 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", "--float32" not in argv)
     if argv[:1] == ["bench"]:  # all further arguments are the suite's (argparse would eat them;
         return _bench(argv[1:])  # the suite sets its own XLA flags, --ynn-dots included)
-    _host_devices(argv)
+    _host_settings(argv)
     from .adaptation import WARN_LAYOUT
     from .params import ParameterError
     from .scenarios import SCENARIOS
