@@ -80,4 +80,4 @@ from .tyres import AbstractTyreModel as AbstractTyreModel, LinearTyre as LinearT
 try:
     __version__ = importlib.metadata.version("jaxtruck")
 except importlib.metadata.PackageNotFoundError:  # running from a source tree
-    __version__ = "0.7.0+local"
+    __version__ = "0.9.0+local"

@@ -20,6 +20,8 @@ parameterisation, section II-B), with the uncertainty of the estimate.
 - `FitResult`: the estimate, standard errors and correlations from the Gauss-Newton
   approximation (J^T J of the residuals scaled by the residual variance), fit % per run and
   signal, the loss history, and `unidentifiable`: parameters the data cannot pin down.
+- Hybrid models (`learn=`): the weights of a learned residual (`residual.py`) are unknowns
+  beside theta, fitted by LM when they are few (`LM_MAX_LEARN`), by L-BFGS or Adam otherwise.
 """
 
 import dataclasses
@@ -262,6 +264,7 @@ class Problem(eqx.Module):
     defect_weight: float = eqx.field(static=True, default=100.0)
     n_learn: int = eqx.field(static=True, default=0)  # weights of the learned part in w
     learn_attr: str = eqx.field(static=True, default="learned")  # which part of the model
+    jac_learned: bool = eqx.field(static=True, default=False)  # J has the weights' columns
 
     @property
     def experiments(self) -> tuple[Experiment, ...]:
@@ -335,10 +338,13 @@ class Problem(eqx.Module):
         """(residuals, dr/dw) with the Jacobian assembled from each segment's forward-mode
         Jacobian with respect to (theta, its own node): k + n_y tangents per segment, vmapped
         over the segments, instead of one tangent per unknown. The learned weights (if any)
-        are held fixed: their columns are left out (J is over theta and the nodes)."""
+        get their own tangents when `jac_learned` (J is then over every unknown, in the order
+        of w); otherwise they are held fixed and their columns left out (J is over theta and
+        the nodes)."""
         solve = dict(solve, adjoint=dfx.ForwardMode())
-        theta, k = w[:self.k], self.k
-        learned = w[k:k + self.n_learn]
+        # the global unknowns differentiated: theta, and the learned weights when few
+        k = self.k + (self.n_learn if self.jac_learned else 0)
+        theta, learned = w[:k], w[k:self.k + self.n_learn]
         res, rows_theta, rows_nodes = [], [], []
         for run, s, zeta in zip(self.runs, self.scales, self._zetas(w)):
             f = self._segment(run, solve)
@@ -601,6 +607,11 @@ def _least_squares(problem: Problem, w0, solve, rtol, atol, steps):
     return sol.value, sol.stats["num_steps"], sol.result
 
 
+LM_MAX_LEARN = 64
+"""The most weights a learned residual may have for `fit(method="lm")` (and for its weights
+to enter the standard errors): each weight costs one forward tangent of every run."""
+
+
 @functools.cache
 def _optimiser(method: str, learning_rate: float) -> optax.GradientTransformation:
     """One object per setting, so that the jitted step is reused across fits."""
@@ -643,8 +654,11 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
       e.g. `residual.ResidualForces`; `"tyre"`: `model.tyre`, e.g. `residual.TyreResidual`),
       jointly with `free` (which may then be empty; to fit it after the physics, fit the
       physics first and pass its `params`). Every float array of that part is learned.
-      Gradient methods only (`lbfgs`, `adam`): LM would need one forward tangent per weight.
-      The standard errors of `free` are then conditional on the fitted weights.
+      A residual with at most `LM_MAX_LEARN` weights (e.g. `residual.SaturationResidual`)
+      gets one forward tangent per weight: LM can fit it, and the standard errors of `free`
+      account for the weights' uncertainty. A larger one (an MLP) is fitted by a gradient
+      method (`lbfgs`, `adam`), and the standard errors of `free` are then conditional on
+      the fitted weights.
     - `progress(step, loss)` is called after each step (LM: once, at the end); `solve`:
       `simulate` keywords for the predictions.
     """
@@ -669,11 +683,12 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
             raise ValueError(f"fit: learn={learn!r} but the model has no learned residual "
                              f"there (TractorSemitrailer(learned=ResidualForces.mlp(key)) or "
                              f"tyre=TyreResidual.mlp(key))")
-        if method == "lm":
-            raise ValueError("fit: learn=True needs method 'lbfgs' or 'adam' (LM would need "
-                             "one forward tangent per network weight)")
         n_learn = int(jax.flatten_util.ravel_pytree(
             eqx.filter(part, eqx.is_inexact_array))[0].shape[0])
+        if method == "lm" and n_learn > LM_MAX_LEARN:
+            raise ValueError(f"fit: method 'lm' with learn={learn!r} needs a residual of at "
+                             f"most {LM_MAX_LEARN} weights (one forward tangent each); this "
+                             f"one has {n_learn}: use method 'lbfgs' or 'adam'")
     solve = {} if solve is None else dict(solve)
     transform = (Transform.around(params, free) if free or not learn else
                  Transform((), jnp.zeros(0, jnp.result_type(float)), ()))
@@ -687,7 +702,8 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     dtype = transform.start.dtype
     problem = Problem(model, params, transform, runs,
                       tuple(jnp.asarray([scales[n] for n in e.measured], dtype)
-                            for e in experiments), float(defect_weight), n_learn, learn_attr)
+                            for e in experiments), float(defect_weight), n_learn, learn_attr,
+                      0 < n_learn <= LM_MAX_LEARN)
     w0 = jnp.zeros(problem.n_unknowns, transform.start.dtype)
     if n_learn:
         w0 = w0.at[problem.k:problem.k + n_learn].set(jax.flatten_util.ravel_pytree(

@@ -1,6 +1,8 @@
 """A learned residual beside the physics (the hybrid model of issue 7): generalised forces
 added to the 8 equations of motion of `model.TractorSemitrailer` (`ResidualForces`, generic),
-or a learned correction of the tyre force that reaches them the same way (`TyreResidual`).
+or a learned tyre law that reaches them the same way: an MLP correction of the lateral force
+(`TyreResidual`) or a learned saturation curve in the similarity form (`SaturationResidual`,
+the one that generalises to held-out runs on saturating tyres; README, issue 7).
 
 `ResidualForces` maps the state and input to 8 generalised forces on the generalised speeds
 (v_x, v_y [N]; roll, pitch, yaw of the tractor, then of the trailer [N m]) that
@@ -100,3 +102,56 @@ class TyreResidual(AbstractTyreModel):
         feats = jnp.stack([alpha / 0.05, fz / self.fz_scale], -1)
         dfy = jax.vmap(self.net)(feats.astype(self.net.layers[0].weight.dtype))
         return fx, fy + self.force_scale * dfy.astype(fy.dtype)
+
+
+class SaturationResidual(AbstractTyreModel):
+    """A learned saturation curve of the tyre force, in the normalised form of Pacejka's
+    similarity method: per station, the linear force (F_x,lin, F_y,lin) of `base` is scaled by
+    a learned gain s(u) of its friction utilisation u = |F_lin| / F_z (dimensionless),
+
+        F = s(u) F_lin,    s(u) = 1 - sum_k w_k relu(1 - b_k / u),
+
+    that is |F| / F_z = g(u) = u - sum_k w_k relu(u - b_k): a linear spline in u with slope 1
+    below the first knot b_1 and a slope change -w_k at each fixed knot `knots` (b_k), one
+    curve shared by every station. The direction of the force is the linear tyre's (the
+    combined slip shares one curve, as on a friction circle); nothing here knows mu, the shape
+    of the curve or where it bends: those are the weights `w` [-], fitted from the data (by
+    Levenberg-Marquardt together with the cornering stiffnesses; few weights, so each gets a
+    forward tangent). Below b_1 the tyre is exactly `base`, so the cornering stiffnesses keep
+    their meaning (the curve cannot trade against C_alpha at small slip), and beyond the last
+    knot the curve goes on with its last slope. `w = 0` (the start): exactly `base`.
+
+    Why this form and not an MLP on the slip (`TyreResidual`): the tyre force is a function of
+    slip and load that the similarity method normalises to one curve of u, and a curve with
+    fixed knots extrapolates linearly from the data instead of wherever a tanh network bends;
+    with it the hybrid gains on held-out runs (README, issue 7)."""
+
+    base: AbstractTyreModel
+    w: jax.Array  # (K,) [-] slope changes of g(u) at the knots
+    knots: tuple[float, ...] = eqx.field(static=True)  # (K,) [-] b_k, utilisations
+    fz_min: float = eqx.field(static=True, default=1.0)  # [N] floor of F_z in u
+
+    @classmethod
+    def init(cls, *, base: AbstractTyreModel | None = None,
+             knots=tuple(round(0.15 * k, 2) for k in range(1, 21))) -> "SaturationResidual":
+        """Knots every 0.15 from 0.15 to 3.0 (20 weights), all zero."""
+        knots = tuple(float(b) for b in knots)
+        if not knots or min(knots) <= 0 or list(knots) != sorted(knots):
+            raise ValueError(f"SaturationResidual: knots must be positive and increasing "
+                             f"utilisations [-], got {knots}")
+        return cls(LinearTyre() if base is None else base, jnp.zeros(len(knots)), knots)
+
+    def slip_rate(self, alpha, vx_n, vy_n, sigma, v_min):
+        return self.base.slip_rate(alpha, vx_n, vy_n, sigma, v_min)
+
+    def gain(self, u):
+        """s(u) [-] at utilisations `u` (any shape)."""
+        u = jnp.maximum(u, 1e-9)[..., None]
+        b = jnp.asarray(self.knots, self.w.dtype)
+        return 1.0 - jnp.sum(self.w * jax.nn.relu(1.0 - b / u), -1)
+
+    def forces(self, alpha, kappa, fz, C_alpha, C_kappa, mu):
+        fx, fy = self.base.forces(alpha, kappa, fz, C_alpha, C_kappa, mu)
+        u = jnp.sqrt(fx**2 + fy**2 + 1e-12) / jnp.maximum(fz, self.fz_min)
+        s = self.gain(u).astype(fx.dtype)
+        return s * fx, s * fy

@@ -259,6 +259,36 @@ def test_multiple_shooting_layout_and_block_jacobian():
     np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
 
 
+def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
+    """With a `SaturationResidual` (3 weights, knots at utilisations the run reaches) the
+    unknowns are theta, the weights, then the nodes; the block Jacobian has a column for
+    each, in that order, equal to plain forward mode over every unknown."""
+    import diffrax as dfx
+    import equinox as eqx
+    import jax
+
+    from jaxtruck.estimation import Problem, Segments, _state_history
+    from jaxtruck.residual import SaturationResidual
+
+    e = _short_run()
+    free = ("axles.front.C_alpha",)
+    model = jt.TractorSemitrailer(tyre=SaturationResidual.init(knots=(0.02, 0.05, 0.1)))
+    solve = dict(rtol=1e-10, atol=1e-12)
+    hist = np.asarray(_state_history(model, P, (e,), solve)[0])
+    ms = Segments.cut(e, 1.0, hist, np.maximum(hist.std(axis=0), 1e-3))
+    s = jnp.asarray([signal_scales([e])[n] for n in e.measured])
+    pb = Problem(model, P, Transform.around(P, free), (ms,), (s,), n_learn=3,
+                 learn_attr="tyre", jac_learned=True)
+    assert pb.n_unknowns == 1 + 3 + 24
+    w = (0.01 * jnp.arange(pb.n_unknowns) / pb.n_unknowns).at[1:4].set(
+        jnp.array([0.3, 0.2, 0.1]))
+    r, J = eqx.filter_jit(lambda w: pb.residuals_and_jacobian(w))(w)
+    J2 = eqx.filter_jit(jax.jacfwd(lambda w: pb.residuals(w, adjoint=dfx.ForwardMode())))(w)
+    assert J.shape == J2.shape
+    assert np.all(np.abs(np.asarray(J2[:, 1:4])).max(axis=0) > 1e-3)  # the weights act
+    np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
+
+
 def test_fit_rejects_bad_settings():
     import jax
 

@@ -75,17 +75,66 @@ def test_hybrid_is_differentiable_in_its_weights_under_jit_and_vmap():
     assert out.shape == (2, X.shape[0]) and bool(jnp.all(jnp.isfinite(out)))
 
 
+def test_saturation_residual_spans_the_friction_circle_and_starts_as_the_physics():
+    """`SaturationResidual` with w = 0 is its base tyre exactly; with weight 1 at one knot
+    b it is the friction circle at mu = b (`LinearTyre(saturate=True)`, an independent
+    implementation); below the first knot it is the base whatever the weights; and its curve
+    g(u) = u s(u) is the linear spline its docstring names (slopes from finite differences)."""
+    from jaxtruck.residual import SaturationResidual
+
+    rng = np.random.default_rng(0)
+    alpha = jnp.asarray(rng.uniform(-0.15, 0.15, 64))
+    kappa = jnp.asarray(rng.uniform(-0.05, 0.05, 64))
+    fz = jnp.asarray(rng.uniform(0.0, 6e4, 64)).at[0].set(0.0)
+    C_a, C_k = 3e5, 5e5
+    sat = SaturationResidual.init()
+    assert sat.w.shape == (20,) and sat.knots[0] == 0.15
+    lin = jt.LinearTyre().forces(alpha, kappa, fz, C_a, C_k, 0.7)
+    for a, b in zip(sat.forces(alpha, kappa, fz, C_a, C_k, 0.7), lin):
+        np.testing.assert_array_equal(a, b)
+    b = sat.knots[4]  # 0.75
+    one = eqx.tree_at(lambda t: t.w, sat, jnp.zeros(20).at[4].set(1.0))
+    circle = jt.LinearTyre(saturate=True).forces(alpha, kappa, fz, C_a, C_k, b)
+    for a, c in zip(one.forces(alpha, kappa, fz, C_a, C_k, 0.7), circle):
+        np.testing.assert_allclose(a[1:], c[1:], rtol=1e-12, atol=1e-6)
+    # F_z = 0 (a lifted wheel): no more than b times the floor of F_z in u (1 N)
+    fx0, fy0 = (f[0] for f in one.forces(alpha, kappa, fz, C_a, C_k, 0.7))
+    assert float(jnp.hypot(fx0, fy0)) <= b * one.fz_min * (1 + 1e-12)
+    w = jnp.asarray(rng.normal(size=20))
+    curve = eqx.tree_at(lambda t: t.w, sat, w)
+    u = jnp.linspace(0.01, 0.14, 5)
+    np.testing.assert_allclose(curve.gain(u), 1.0, rtol=0, atol=1e-15)
+    g = lambda u: u * curve.gain(u)  # noqa: E731
+    knots = np.asarray(sat.knots)
+    mids = (np.concatenate([[0.0], knots[:-1]]) + knots) / 2  # one point inside each piece
+    h = 1e-6
+    slopes = (g(mids + h) - g(mids - h)) / (2 * h)
+    np.testing.assert_allclose(slopes, 1.0 - np.concatenate([[0.0], np.cumsum(w)[:-1]]),
+                               rtol=1e-6)
+    # float32 states: float32 forces, equal to the float64 ones to float32 precision
+    f64 = curve.forces(alpha, kappa, fz, C_a, C_k, 0.7)
+    f32 = curve.forces(alpha.astype(jnp.float32), kappa.astype(jnp.float32),
+                       fz.astype(jnp.float32), C_a, C_k, 0.7)
+    for a, c in zip(f32, f64):
+        assert a.dtype == jnp.float32
+        np.testing.assert_allclose(a, c, rtol=1e-4, atol=1e-2)
+    with pytest.raises(ValueError, match="knots"):
+        SaturationResidual.init(knots=(0.5, 0.2))
+
+
 def _saturating_data():
     """Recordings of a truck whose tyres saturate at mu F_z (mu = 0.5, a wet road), which the
-    8-DOF core with linear tyres cannot represent: five training runs, two held out (a
-    slower, smaller slalom and a 3 deg ramp steer: inside the training envelope, not in it)."""
+    8-DOF core with linear tyres cannot represent, and that truck (the data's true model):
+    five training runs at 60 km/h, four held out: a slower, smaller slalom, a 3 deg ramp
+    steer, a slalom at 50 km/h (a speed not trained on) and a 3.5 deg ramp held for 4 s
+    (steady cornering on saturated tyres)."""
     from jaxtruck.estimation import MEASURED, Experiment, manoeuvre, synthetic_recording
 
     truth = P.update({"mu": 0.5})
     plant = jt.TractorSemitrailer(tyre=jt.LinearTyre(saturate=True))
-    v = 60 / 3.6
 
-    def steer(name, signal, duration):
+    def steer(name, signal, duration, kmh=60.0):
+        v = kmh / 3.6
         return jt.Scenario(name=name, duration=duration, speed=v,
                            controller=jt.SteerWithSpeedControl(signal, jt.Constant(v)))
 
@@ -97,36 +146,47 @@ def _saturating_data():
              enumerate(("ramp-steer", "slalom", "lane-change", "sine-steer"))]
     train.append(rec(steer("slalom-0.05-0.4Hz", jt.Sine(0.05, 0.4, 0.5), 8.0), 5))
     test = [rec(steer("slalom-0.06-0.25Hz", jt.Sine(0.06, 0.25, 0.5), 10.0), 11),
-            rec(steer("ramp-3deg", jt.Ramp(np.radians(3.0), 5.0), 5.0), 12)]
-    return truth, train, test
+            rec(steer("ramp-3deg", jt.Ramp(np.radians(3.0), 5.0), 5.0), 12),
+            rec(steer("slalom-50kmh-0.07-0.3Hz", jt.Sine(0.07, 0.3, 0.5), 10.0, 50.0), 13),
+            rec(steer("ramp-3.5deg-hold", jt.Ramp(np.radians(3.5), 4.0), 8.0), 16)]
+    return plant, truth, train, test
 
 
 @pytest.mark.slow
 def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
-    """Physics alone (the three cornering stiffnesses fitted by LM) against physics + a learned
-    tyre-force residual (`TyreResidual`, fitted with the stiffnesses by L-BFGS, 200 steps).
-    Measured: the training loss falls from 119.4 to 13.2; on the held-out slower slalom every
-    output gains 3.6-13.9 fit points (checked: >= 3). The issue's full criterion (+5 on every
-    output the physics misses, no output more than 1 point worse, on every held-out run) is
-    not met yet: on the 3 deg ramp steer the tractor yaw rate loses 13.7 points and the
-    (small) articulation 133; the test then reports xfail, and passes once it is met (about
-    20 minutes)."""
-    from jaxtruck.estimation import fit, fits
-    from jaxtruck.residual import TyreResidual
+    """Issue 7's hybrid criterion. Physics alone: the three cornering stiffnesses fitted by
+    LM. Hybrid: the same three with a `SaturationResidual` (20 weights), fitted together by
+    LM from the physics' estimate. On every held-out run, every output the physics misses
+    gains >= 5 fit points and no output loses more than 1. An output the physics "misses" is
+    one where it is below 95 % and more than 5 points below the data's true model: where the
+    true model itself is within 5 points of the physics, the shortfall is the noise, which no
+    model can gain (on the 3 deg ramp the true model's tractor roll fit is 87.8 %). The
+    training loss must come to within 5 % of the true model's (the noise floor), and the
+    fitted stiffnesses within 3 standard errors of the truth. About 12 minutes."""
+    from jaxtruck.estimation import fit, fits, predictions, signal_scales
+    from jaxtruck.residual import SaturationResidual
 
-    truth, train, test = _saturating_data()
+    plant, truth, train, test = _saturating_data()
     free = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha")
     physics = jt.TractorSemitrailer()
     phys = fit(physics, truth, train, free, method="lm")
-    hybrid = jt.TractorSemitrailer(tyre=TyreResidual.mlp(jax.random.key(0)))
-    hyb = fit(hybrid, phys.params, train, free, method="lbfgs", learn="tyre", steps=200)
-    assert hyb.loss_history[-1] < 0.2 * phys.loss_history[-1]
+    hybrid = jt.TractorSemitrailer(tyre=SaturationResidual.init())
+    hyb = fit(hybrid, phys.params, train, free, method="lm", learn="tyre", steps=60)
+    # the noise floor: the loss of the data's true model, 0.5 sum ((y - yhat) / scale)^2
+    scales = signal_scales(train)
+    floor = sum(0.5 * np.nansum(np.where(
+        np.asarray(e.mask), (np.asarray(e.y) - yhat) / np.array([scales[n] for n in e.measured]),
+        0.0) ** 2) for e, yhat in zip(train, predictions(plant, truth, train)))
+    assert hyb.loss_history[-1] < 1.05 * floor < 0.1 * phys.loss_history[-1], (
+        hyb.loss_history[-1], floor, phys.loss_history[-1])
+    errors = np.abs(hyb.values - np.array([truth.get(n) for n in free])) / hyb.std
+    assert np.all(errors < 3.0), errors
     before, after = fits(physics, phys.params, test), fits(hyb.model, hyb.params, test)
-    slalom = "slalom-0.06-0.25Hz"
-    assert all(after[slalom][k] >= before[slalom][k] + 3.0 for k in before[slalom]), (
-        before[slalom], after[slalom])
-    unmet = [(run, k, round(f0, 1), round(after[run][k], 1))
-             for run in before for k, f0 in before[run].items()
-             if after[run][k] < f0 - 1.0 or (f0 < 95.0 and after[run][k] < f0 + 5.0)]
-    if unmet:
-        pytest.xfail(f"issue 7's hybrid criterion not met on {unmet}")
+    ceiling = fits(plant, truth, test)
+    missed = {(run, k) for run in before for k, f0 in before[run].items()
+              if f0 < 95.0 and ceiling[run][k] > f0 + 5.0}
+    assert len(missed) >= 20, missed  # the physics misses most signals of these runs
+    bad = [(run, k, round(f0, 1), round(after[run][k], 1), round(ceiling[run][k], 1))
+           for run in before for k, f0 in before[run].items()
+           if after[run][k] < f0 - 1.0 or ((run, k) in missed and after[run][k] < f0 + 5.0)]
+    assert not bad, bad
