@@ -254,7 +254,8 @@ class Problem(eqx.Module):
     """The prediction-error problem: `model`, the `base` parameters (the frozen values), the
     `transform` of the free ones, the `runs` (`Segments`), the signal `scales` and the weight
     of the continuity defects. The unknowns `w` are theta (the free parameters, see
-    `Transform`) followed by every run's node offsets zeta (multiple shooting only)."""
+    `Transform`), then the learned residual's `n_learn` weights (when learning), then every
+    run's node offsets zeta (multiple shooting only)."""
 
     model: TractorSemitrailer
     base: TruckParams
@@ -265,6 +266,7 @@ class Problem(eqx.Module):
     n_learn: int = eqx.field(static=True, default=0)  # weights of the learned part in w
     learn_attr: str = eqx.field(static=True, default="learned")  # which part of the model
     jac_learned: bool = eqx.field(static=True, default=False)  # J has the weights' columns
+    weight_decay: float = eqx.field(static=True, default=0.0)  # [-] ridge on the weights
 
     @property
     def experiments(self) -> tuple[Experiment, ...]:
@@ -324,19 +326,32 @@ class Problem(eqx.Module):
     def residuals(self, w, **solve) -> jax.Array:
         """The flat residual vector: per run the masked, scaled errors of every segment, then
         its continuity defects (node i+1 against the end of segment i, divided by the state
-        scale, times `defect_weight`). NaN predictions of a failed solve become large
-        residuals, never NaN."""
+        scale, times `defect_weight`), and last the ridge rows sqrt(`weight_decay`) times the
+        learned weights (when both are non-zero). NaN predictions of a failed solve become
+        large residuals, never NaN."""
         g = w[:self.k + self.n_learn]
         parts = []
         for run, s, zeta in zip(self.runs, self.scales, self._zetas(w)):
             sig, y_end = jax.vmap(self._segment(run, solve), in_axes=(None, 0, 0, 0))(
                 g, zeta, jnp.arange(run.n), run.ts)
             parts.append(self._run_residuals(run, s, sig, y_end, zeta))
+        parts.append(self._ridge(w))
         return jnp.concatenate(parts)
+
+    @property
+    def n_ridge(self) -> int:
+        return self.n_learn if self.weight_decay > 0 else 0
+
+    def _ridge(self, w):
+        """`(n_ridge,)` sqrt(weight_decay) times the learned weights: half their sum of
+        squares is the penalty 0.5 weight_decay ||w_learned||^2 in the loss."""
+        learned = w[self.k:self.k + self.n_ridge]
+        return (self.weight_decay ** 0.5) * learned
 
     def residuals_and_jacobian(self, w, **solve) -> tuple[jax.Array, jax.Array]:
         """(residuals, dr/dw) with the Jacobian assembled from each segment's forward-mode
-        Jacobian with respect to (theta, its own node): k + n_y tangents per segment, vmapped
+        Jacobian with respect to (theta, its own node): k + n_y tangents per segment (k +
+        n_learn + n_y with `jac_learned`), vmapped
         over the segments, instead of one tangent per unknown. The learned weights (if any)
         get their own tangents when `jac_learned` (J is then over every unknown, in the order
         of w); otherwise they are held fixed and their columns left out (J is over theta and
@@ -377,12 +392,19 @@ class Problem(eqx.Module):
             rows_nodes.append(jnp.concatenate([out_nodes, dnodes]))
         J = jnp.concatenate([jnp.concatenate(rows_theta),
                              jax.scipy.linalg.block_diag(*rows_nodes)], axis=1)
+        if self.n_ridge:  # d ridge / d w: sqrt(weight_decay) on the weights' own columns
+            ridge = jnp.zeros((self.n_ridge, J.shape[1]), J.dtype)
+            if self.jac_learned:
+                ridge = ridge.at[:, self.k:self.k + self.n_learn].set(
+                    (self.weight_decay ** 0.5) * jnp.eye(self.n_learn, dtype=J.dtype))
+            J = jnp.concatenate([J, ridge])
+            res.append(self._ridge(w))
         return jnp.concatenate(res), J
 
     def row_signals(self) -> np.ndarray:
         """`(len(residuals),)` for each residual the index of its signal name (in order of
-        first appearance over the runs), -1 for a continuity defect, -2 for a masked
-        sample."""
+        first appearance over the runs), -1 for a continuity defect or a ridge row, -2 for a
+        masked sample."""
         names: list[str] = []
         parts = []
         for run in self.runs:
@@ -394,6 +416,7 @@ class Problem(eqx.Module):
             ids = np.broadcast_to(np.asarray(ids), run.mask.shape)
             parts.append(np.where(np.asarray(run.mask), ids, -2).reshape(-1))
             parts.append(np.full(run.n_nodes, -1))
+        parts.append(np.full(self.n_ridge, -1))  # the ridge rows carry no noise either
         return np.concatenate(parts)
 
     def loss(self, w, **solve) -> jax.Array:
@@ -425,7 +448,8 @@ class FitResult:
     - `names`, `values` `(k,)` (SI), `start` `(k,)`, `params` (the fitted `TruckParams`);
     - `std` `(k,)` standard errors (SI), `covariance` `(k, k)`, `correlation` `(k, k)`, from
       the Gauss-Newton approximation: the sandwich (J^T J)^-1 J^T S J (J^T J)^-1 of the scaled
-      residuals r, J = dr/dtheta, S their per-signal variances (see `_uncertainty`);
+      residuals r, J = dr/d(theta, the learned weights when there are at most
+      `LM_MAX_LEARN`, the nodes), S their per-signal variances (see `_uncertainty`);
     - `unidentifiable` `(k,)`: a standard error above `rel_std_max` (default 0.5) times the
       start value (relative to the estimate, a parameter the data cannot see can wander far
       and still look precise: trailer pitch inertia on a constant-speed sine steer went to 31x
@@ -483,8 +507,9 @@ def _uncertainty(problem: Problem, w, r, J, rel_std_max, corr_max):
     diagonal of per-signal residual variances (each signal's sum of squared scaled residuals
     over its samples, times N / (N - n_w) for the unknowns fitted): the signals' noise levels
     differ relative to their scales, so one common sigma^2 (J^T J)^-1 would misstate them.
-    With shooting nodes the parameters' covariance is their block over all unknowns (the
-    nodes' uncertainty is accounted for, not ignored); the defects carry no noise (S = 0).
+    With shooting nodes or learned weights in J the parameters' covariance is their block
+    over all unknowns (the nodes' and weights' uncertainty is accounted for, not ignored);
+    the defects and ridge rows carry no noise (S = 0).
     The analysis runs in theta (relative units, so J^T J is well scaled whatever the
     parameters' units) and is mapped to SI values with d values / d theta."""
     r, J = np.asarray(r), np.asarray(J)
@@ -609,7 +634,9 @@ def _least_squares(problem: Problem, w0, solve, rtol, atol, steps):
 
 LM_MAX_LEARN = 64
 """The most weights a learned residual may have for `fit(method="lm")` (and for its weights
-to enter the standard errors): each weight costs one forward tangent of every run."""
+to enter the standard errors): each weight costs one forward tangent of every run. A choice,
+not a measured limit: 64 tangents cost about what 64 free parameters do, while the MLPs of
+`residual.py` (337 and more weights) would make each Jacobian far dearer than L-BFGS steps."""
 
 
 @functools.cache
@@ -632,8 +659,8 @@ def _optax_step(problem: Problem, opt, lbfgs: bool, w, state, solve):
 
 def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Experiment],
         free: Sequence[str], *, method: str = "lm", loss: str = "output-error",
-        learn: bool | str = False, segment: float = 5.0, defect_weight: float = 100.0,
-        steps: int = 100,
+        learn: bool | str = False, weight_decay: float = 0.0, segment: float = 5.0,
+        defect_weight: float = 100.0, steps: int = 100,
         learning_rate=0.05, rtol: float = 1e-8, atol: float = 1e-10,
         rel_std_max: float = 0.5, corr_max: float = 0.99,
         progress: Callable[[int, float], None] | None = None,
@@ -659,6 +686,13 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
       account for the weights' uncertainty. A larger one (an MLP) is fitted by a gradient
       method (`lbfgs`, `adam`), and the standard errors of `free` are then conditional on
       the fitted weights.
+    - `weight_decay` [-] (with `learn`): adds 0.5 `weight_decay` ||w||^2 of the learned
+      weights to the loss (as rows of the residual vector, so LM sees it too): a ridge
+      that pulls the weights the data barely see towards zero (for
+      `residual.SaturationResidual`, a penalty on the curve's slope changes: where the data
+      are sparse the curve goes on straight). With `weight_decay = 1e-2` a weight of 1
+      costs 0.005 in the loss (half the sum of squared scale-normalised errors); 0 (the
+      default): no penalty.
     - `progress(step, loss)` is called after each step (LM: once, at the end); `solve`:
       `simulate` keywords for the predictions.
     """
@@ -667,6 +701,9 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     if loss not in ("output-error", "multiple-shooting"):
         raise ValueError(f"fit: loss must be 'output-error' or 'multiple-shooting', got "
                          f"{loss!r}")
+    if not (np.isfinite(weight_decay) and weight_decay >= 0):
+        raise ValueError(f"fit: weight_decay must be a finite number >= 0 [-], got "
+                         f"{weight_decay!r}")
     if loss == "multiple-shooting" and not segment > 0:
         raise ValueError(f"fit: segment must be > 0 s, got {segment!r}")
     experiments = tuple(experiments)
@@ -681,8 +718,8 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
         if part is None or not jax.tree_util.tree_leaves(eqx.filter(part,
                                                                     eqx.is_inexact_array)):
             raise ValueError(f"fit: learn={learn!r} but the model has no learned residual "
-                             f"there (TractorSemitrailer(learned=ResidualForces.mlp(key)) or "
-                             f"tyre=TyreResidual.mlp(key))")
+                             f"there (TractorSemitrailer(learned=ResidualForces.mlp(key)), "
+                             f"tyre=TyreResidual.mlp(key) or tyre=SaturationResidual.init())")
         n_learn = int(jax.flatten_util.ravel_pytree(
             eqx.filter(part, eqx.is_inexact_array))[0].shape[0])
         if method == "lm" and n_learn > LM_MAX_LEARN:
@@ -703,7 +740,7 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     problem = Problem(model, params, transform, runs,
                       tuple(jnp.asarray([scales[n] for n in e.measured], dtype)
                             for e in experiments), float(defect_weight), n_learn, learn_attr,
-                      0 < n_learn <= LM_MAX_LEARN)
+                      0 < n_learn <= LM_MAX_LEARN, float(weight_decay) if learn else 0.0)
     w0 = jnp.zeros(problem.n_unknowns, transform.start.dtype)
     if n_learn:
         w0 = w0.at[problem.k:problem.k + n_learn].set(jax.flatten_util.ravel_pytree(

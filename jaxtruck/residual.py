@@ -119,15 +119,21 @@ class SaturationResidual(AbstractTyreModel):
     Levenberg-Marquardt together with the cornering stiffnesses; few weights, so each gets a
     forward tangent). Below b_1 the tyre is exactly `base`, so the cornering stiffnesses keep
     their meaning (the curve cannot trade against C_alpha at small slip), and beyond the last
-    knot the curve goes on with its last slope. `w = 0` (the start): exactly `base`.
+    knot the curve goes on with its last slope. `w = 0` (the start): exactly `base`. The gain
+    is clamped at s >= 0 (a friction force never points against the slip), and F_z is floored
+    at `fz_min` in u (a lifted wheel, F_z = 0, keeps finite gradients).
+
+    Fit it with a small ridge (`fit(..., weight_decay=1e-2)`): the weights of knots that
+    few samples reach are otherwise poorly determined, and they swing (README, issue 7).
 
     Why this form and not an MLP on the slip (`TyreResidual`): the tyre force is a function of
-    slip and load that the similarity method normalises to one curve of u, and a curve with
-    fixed knots extrapolates linearly from the data instead of wherever a tanh network bends;
-    with it the hybrid gains on held-out runs (README, issue 7)."""
+    slip and load that the similarity method normalises to one curve of u, and a spline with
+    fixed knots and a ridge on its slope changes goes on straight where the data end instead
+    of wherever a tanh network bends; with it the hybrid gains on held-out runs where the MLPs
+    lost (README, issue 7)."""
 
     base: AbstractTyreModel
-    w: jax.Array  # (K,) [-] slope changes of g(u) at the knots
+    w: jax.Array  # (K,) [-] minus the slope changes of g(u) at the knots
     knots: tuple[float, ...] = eqx.field(static=True)  # (K,) [-] b_k, utilisations
     fz_min: float = eqx.field(static=True, default=1.0)  # [N] floor of F_z in u
 
@@ -136,9 +142,9 @@ class SaturationResidual(AbstractTyreModel):
              knots=tuple(round(0.15 * k, 2) for k in range(1, 21))) -> "SaturationResidual":
         """Knots every 0.15 from 0.15 to 3.0 (20 weights), all zero."""
         knots = tuple(float(b) for b in knots)
-        if not knots or min(knots) <= 0 or list(knots) != sorted(knots):
-            raise ValueError(f"SaturationResidual: knots must be positive and increasing "
-                             f"utilisations [-], got {knots}")
+        if not knots or min(knots) <= 0 or any(b >= c for b, c in zip(knots, knots[1:])):
+            raise ValueError(f"SaturationResidual: knots must be positive, strictly "
+                             f"increasing utilisations [-], got {knots}")
         return cls(LinearTyre() if base is None else base, jnp.zeros(len(knots)), knots)
 
     def slip_rate(self, alpha, vx_n, vy_n, sigma, v_min):
@@ -153,5 +159,6 @@ class SaturationResidual(AbstractTyreModel):
     def forces(self, alpha, kappa, fz, C_alpha, C_kappa, mu):
         fx, fy = self.base.forces(alpha, kappa, fz, C_alpha, C_kappa, mu)
         u = jnp.sqrt(fx**2 + fy**2 + 1e-12) / jnp.maximum(fz, self.fz_min)
-        s = self.gain(u).astype(fx.dtype)
+        # a friction force never points against the slip: s >= 0 whatever the weights
+        s = jnp.maximum(self.gain(u), 0.0).astype(fx.dtype)
         return s * fx, s * fy

@@ -262,7 +262,8 @@ def test_multiple_shooting_layout_and_block_jacobian():
 def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
     """With a `SaturationResidual` (3 weights, knots at utilisations the run reaches) the
     unknowns are theta, the weights, then the nodes; the block Jacobian has a column for
-    each, in that order, equal to plain forward mode over every unknown."""
+    each, in that order, equal to plain forward mode over every unknown; a ridge
+    (`weight_decay` 0.04) appends the rows 0.2 w of the weights, with their Jacobian."""
     import diffrax as dfx
     import equinox as eqx
     import jax
@@ -278,13 +279,15 @@ def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
     ms = Segments.cut(e, 1.0, hist, np.maximum(hist.std(axis=0), 1e-3))
     s = jnp.asarray([signal_scales([e])[n] for n in e.measured])
     pb = Problem(model, P, Transform.around(P, free), (ms,), (s,), n_learn=3,
-                 learn_attr="tyre", jac_learned=True)
+                 learn_attr="tyre", jac_learned=True, weight_decay=0.04)
     assert pb.n_unknowns == 1 + 3 + 24
     w = (0.01 * jnp.arange(pb.n_unknowns) / pb.n_unknowns).at[1:4].set(
         jnp.array([0.3, 0.2, 0.1]))
     r, J = eqx.filter_jit(lambda w: pb.residuals_and_jacobian(w))(w)
     J2 = eqx.filter_jit(jax.jacfwd(lambda w: pb.residuals(w, adjoint=dfx.ForwardMode())))(w)
-    assert J.shape == J2.shape
+    assert J.shape == J2.shape == (r.shape[0], 28)
+    np.testing.assert_allclose(np.asarray(r[-3:]), 0.2 * np.asarray(w[1:4]), rtol=1e-12)
+    assert list(pb.row_signals()[-3:]) == [-1, -1, -1]
     assert np.all(np.abs(np.asarray(J2[:, 1:4])).max(axis=0) > 1e-3)  # the weights act
     np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
 
@@ -304,6 +307,8 @@ def test_fit_rejects_bad_settings():
     hybrid = jt.TractorSemitrailer(learned=ResidualForces.mlp(jax.random.key(0)))
     with pytest.raises(ValueError, match="lbfgs"):
         fit(hybrid, P, [e], (), method="lm", learn=True)
+    with pytest.raises(ValueError, match="weight_decay"):
+        fit(hybrid, P, [e], (), method="lbfgs", learn=True, weight_decay=-1.0)
     with pytest.raises(ValueError, match="segment"):
         fit(MODEL, P, [e], ("trailer.Izz",), loss="multiple-shooting", segment=0.0)
     with pytest.raises(ValueError, match="experiments"):

@@ -1,5 +1,6 @@
 """The hybrid model: learned generalised forces beside the physics (`residual.py`), checked
-against the mass matrix, and (slow) fitted to data from tyres that saturate."""
+against the mass matrix; the learned saturation curve (`SaturationResidual`) against the
+friction circle; and (slow) the hybrid fitted to data from tyres that saturate."""
 
 import equinox as eqx
 import jax
@@ -155,14 +156,16 @@ def _saturating_data():
 @pytest.mark.slow
 def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
     """Issue 7's hybrid criterion. Physics alone: the three cornering stiffnesses fitted by
-    LM. Hybrid: the same three with a `SaturationResidual` (20 weights), fitted together by
-    LM from the physics' estimate. On every held-out run, every output the physics misses
-    gains >= 5 fit points and no output loses more than 1. An output the physics "misses" is
-    one where it is below 95 % and more than 5 points below the data's true model: where the
-    true model itself is within 5 points of the physics, the shortfall is the noise, which no
-    model can gain (on the 3 deg ramp the true model's tractor roll fit is 87.8 %). The
-    training loss must come to within 5 % of the true model's (the noise floor), and the
-    fitted stiffnesses within 3 standard errors of the truth. About 12 minutes."""
+    LM. Hybrid: the same three with a `SaturationResidual` (20 weights, ridge 1e-2), fitted
+    together by LM from the physics' estimate. On every held-out run, every output the
+    physics misses gains >= 5 fit points and no output loses more than 1. An output the
+    physics "misses" is one where it is below 95 % and more than 5 points below the data's
+    true model: where the true model itself is within 5 points of the physics, no model can
+    gain 5 (on the 3 deg ramp the true model's tractor roll fit is 87.8 %, the physics'
+    86.8 %). Also: LM converges; the training loss comes to within 5 % of the true model's
+    (the noise floor) and below a tenth of the physics'; the fitted stiffnesses are
+    identified and within 3 standard errors of the truth; the physics misses at least 20 of
+    the 28 held-out signals. About 8 minutes."""
     from jaxtruck.estimation import fit, fits, predictions, signal_scales
     from jaxtruck.residual import SaturationResidual
 
@@ -171,7 +174,9 @@ def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
     physics = jt.TractorSemitrailer()
     phys = fit(physics, truth, train, free, method="lm")
     hybrid = jt.TractorSemitrailer(tyre=SaturationResidual.init())
-    hyb = fit(hybrid, phys.params, train, free, method="lm", learn="tyre", steps=60)
+    hyb = fit(hybrid, phys.params, train, free, method="lm", learn="tyre", steps=100,
+              weight_decay=1e-2)
+    assert hyb.success and np.all(np.isfinite(hyb.std)) and not hyb.unidentifiable.any()
     # the noise floor: the loss of the data's true model, 0.5 sum ((y - yhat) / scale)^2
     scales = signal_scales(train)
     floor = sum(0.5 * np.nansum(np.where(
