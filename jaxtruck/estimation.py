@@ -265,7 +265,6 @@ class Problem(eqx.Module):
     defect_weight: float = eqx.field(static=True, default=100.0)
     n_learn: int = eqx.field(static=True, default=0)  # weights of the learned part in w
     learn_attr: str = eqx.field(static=True, default="learned")  # which part of the model
-    jac_learned: bool = eqx.field(static=True, default=False)  # J has the weights' columns
     weight_decay: float = eqx.field(static=True, default=0.0)  # [-] ridge on the weights
 
     @property
@@ -337,6 +336,12 @@ class Problem(eqx.Module):
             parts.append(self._run_residuals(run, s, sig, y_end, zeta))
         parts.append(self._ridge(w))
         return jnp.concatenate(parts)
+
+    @property
+    def jac_learned(self) -> bool:
+        """Whether J has the learned weights' columns: when there are at most
+        `LM_MAX_LEARN` of them."""
+        return 0 < self.n_learn <= LM_MAX_LEARN
 
     @property
     def n_ridge(self) -> int:
@@ -740,7 +745,7 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     problem = Problem(model, params, transform, runs,
                       tuple(jnp.asarray([scales[n] for n in e.measured], dtype)
                             for e in experiments), float(defect_weight), n_learn, learn_attr,
-                      0 < n_learn <= LM_MAX_LEARN, float(weight_decay) if learn else 0.0)
+                      float(weight_decay))
     w0 = jnp.zeros(problem.n_unknowns, transform.start.dtype)
     if n_learn:
         w0 = w0.at[problem.k:problem.k + n_learn].set(jax.flatten_util.ravel_pytree(

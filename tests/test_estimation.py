@@ -279,8 +279,8 @@ def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
     ms = Segments.cut(e, 1.0, hist, np.maximum(hist.std(axis=0), 1e-3))
     s = jnp.asarray([signal_scales([e])[n] for n in e.measured])
     pb = Problem(model, P, Transform.around(P, free), (ms,), (s,), n_learn=3,
-                 learn_attr="tyre", jac_learned=True, weight_decay=0.04)
-    assert pb.n_unknowns == 1 + 3 + 24
+                 learn_attr="tyre", weight_decay=0.04)
+    assert pb.n_unknowns == 1 + 3 + 24 and pb.jac_learned
     w = (0.01 * jnp.arange(pb.n_unknowns) / pb.n_unknowns).at[1:4].set(
         jnp.array([0.3, 0.2, 0.1]))
     r, J = eqx.filter_jit(lambda w: pb.residuals_and_jacobian(w))(w)
