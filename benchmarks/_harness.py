@@ -25,13 +25,13 @@ def add_host_arguments(ap) -> None:
     """The `--ynn-dots` switch every benchmark takes (`set_host_flags`)."""
     ap.add_argument("--ynn-dots", action="store_true",
                     help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets "
-                         "it: jaxtruck.host)")
+                         "it: jaxtruck.configure_host)")
 
 
 def set_host_flags(args, devices: int | None = None) -> None:
-    """XLA_FLAGS for this process (`jaxtruck.host.host_flags`: `devices` host devices, YNNPACK
+    """XLA_FLAGS for this process (`jaxtruck._host.host_flags`: `devices` host devices, YNNPACK
     for dots unless --ynn-dots), before JAX starts its backend (importing it does not)."""
-    from jaxtruck.host import host_flags
+    from jaxtruck._host import host_flags
 
     os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=args.ynn_dots)
 

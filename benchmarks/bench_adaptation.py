@@ -46,9 +46,8 @@ import numpy as np
 from _harness import compile_and_first, emit, interleaved, machine
 
 import jaxtruck as jt
-from jaxtruck.adaptation import SpeedAdaptation, adapt
-from jaxtruck.distributions import Uniform
-from jaxtruck.sensitivity import PAPER_PARAMETERS
+from jaxtruck.safety import SpeedAdaptation, adapt
+from jaxtruck.uncertainty import PAPER_PARAMETERS, Uniform
 
 
 def main():

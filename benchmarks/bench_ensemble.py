@@ -18,7 +18,7 @@ Cases (eps = 15 %, the paper's six parameters, seed 0):
 On a GPU machine: `benchmarks/gpu.sh` (throughput up to 1e6 samples, float64 and float32).
 
 The host devices are made with XLA_FLAGS=--xla_force_host_platform_device_count=<devices>,
-and XLA's YNNPACK fusions for dots are off unless --ynn-dots (`jaxtruck.host.host_flags`, set
+and XLA's YNNPACK fusions for dots are off unless --ynn-dots (`jaxtruck.configure_host`, set
 here before JAX starts; what XLA_FLAGS already sets wins). Prints one JSON object.
 """
 
@@ -59,10 +59,18 @@ import numpy as np
 from _harness import emit, interleaved, machine
 
 import jaxtruck as jt
-from jaxtruck.distributions import Uniform
-from jaxtruck.ensemble import make_protocol, parameter_sets, predict, rollout
-from jaxtruck.propagation import PeakRoll
-from jaxtruck.sensitivity import PAPER_PARAMETERS
+from jaxtruck.uncertainty import (
+    PAPER_PARAMETERS,
+    PeakRoll,
+    Uniform,
+    make_protocol,
+    parameter_sets,
+    predict,
+    rollout,
+)
+
+
+REF = jt.SolveConfig(rtol=1e-10, atol=1e-12)  # the reference solves
 
 
 EPS, WINDOW = 0.15, 17
@@ -97,15 +105,16 @@ def main():
                   np.asarray(dist.sample_values(jax.random.key(0), 100)))
         # (no float32 reference: rtol 1e-10 is below its resolution; the parent compares)
         ref = (None if args.float32 else
-               predict(win, dist, values=values, rtol=1e-10, atol=1e-12).x)
+               predict(win, dist, values=values, solve=REF).x)
         if args.save_window:
             np.save(args.save_window, predict(win, dist, values=values).x)
         cases, compile_s, err = {}, {}, {}
         for rtol in (1e-6, 1e-4):
             for label, d in (("1dev", devs[:1]), (f"{len(devs)}dev", devs)):
                 name = f"rtol={rtol:g},{label}"
-                fn = (lambda d=d, rtol=rtol: predict(win, dist, values=values, devices=d,
-                                                     rtol=rtol, atol=rtol * 1e-2).x)
+                fn = (lambda d=d, rtol=rtol: predict(
+                    win, dist, values=values, devices=d,
+                    solve=jt.SolveConfig(rtol=rtol, atol=rtol * 1e-2)).x)
                 compile_s[name], x = timed_first(fn)
                 if ref is not None:
                     err[name] = errors(x, ref, names)
@@ -168,7 +177,7 @@ def main():
             else:
                 child = json.loads(r.stdout)
                 x32 = np.load(path).astype(np.float64)
-                ref = predict(win, dist, values=values, rtol=1e-10, atol=1e-12).x
+                ref = predict(win, dist, values=values, solve=REF).x
                 child["window_100_samples"]["error_vs_float64_rtol1e-10_at_rtol1e-6"] = \
                     errors(x32, ref, names)
                 out["float32"] = child["window_100_samples"]

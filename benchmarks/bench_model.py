@@ -37,7 +37,7 @@ import jax.numpy as jnp
 from _harness import compile_and_first, emit, interleaved, machine
 
 import jaxtruck as jt
-from jaxtruck.state import SL_RATES
+from jaxtruck.model import SL_RATES
 
 
 class ADModel(eqx.Module):

@@ -1,7 +1,7 @@
 """Sensitivity benchmark: forward sensitivities of the 5 s ramp-steer scenario to the paper's
 six trailer parameters by jacfwd through the solver (ForwardMode), the paper's implicit-form
 sensitivity ODE and central differences (12 extra solves, one batch), against one nominal
-rollout at the same tolerances in the same run (the issue's budget: at most 8x, stretch 4x).
+rollout at the same tolerances in the same run (the budget: at most 8x, stretch 4x).
 
     python benchmarks/bench_sensitivity.py [--float32] [--repeats 5]
 
@@ -35,7 +35,7 @@ jax.config.update("jax_enable_x64", not args.float32)
 from _harness import compile_and_first, emit, interleaved, machine
 
 import jaxtruck as jt
-from jaxtruck.sensitivity import PAPER_PARAMETERS, sensitivities
+from jaxtruck.uncertainty import PAPER_PARAMETERS, sensitivities
 
 
 def main():
@@ -49,8 +49,9 @@ def main():
             "rollout_outputs": (lambda: simulate_(model, sc, p, rtol, atol, True).x, ()),
         }
         for m in ("jacfwd", "ode", "central"):
-            cases[m] = (lambda m=m: sensitivities(sc, p, PAPER_PARAMETERS, method=m, rtol=rtol,
-                                                  atol=atol).raw, ())
+            cases[m] = (lambda m=m: sensitivities(
+                sc, p, PAPER_PARAMETERS, method=m,
+                solve=jt.SolveConfig(rtol=rtol, atol=atol)).raw, ())
         compile_s = {name: round(compile_and_first(fn)[0], 3) for name, (fn, _) in cases.items()}
         run = interleaved(cases, repeats=args.repeats)
         base = run["rollout_states"]["median_s"]

@@ -1,10 +1,9 @@
-"""The benchmark suite of issue 8: jaxtruck against baselines of the same equations.
+"""The benchmark suite: jaxtruck against baselines of the same equations.
 
     python benchmarks/run.py [--cases single,window,throughput,sensitivities,pem,flops,
                               float32,compile_cache] [--repeats 7] [--devices 2]
                              [--sizes 1e2,1e3,1e4] [--chunk-size 512] [--float32]
                              [--out results.json]
-    jaxtruck bench [the same flags]          (runs this script from a source checkout)
 
 One harness (`_harness.py`): compile time apart from run time, a warm-up, medians and minima of
 repeats, every compared case of a table interleaved round-robin in one process; one JSON object
@@ -20,8 +19,8 @@ paper's six trailer parameters uniformly by +-15 %. Errors are the largest over 
 states of |x - x_ref| / (range of that state in x_ref), against a Dopri8 solve at rtol = atol =
 1e-12 (checked against CVODES at 1e-12: `reference_agreement`).
 
-XLA_FLAGS are set here before JAX starts, by `jaxtruck.host.host_flags` (what XLA_FLAGS already
-sets wins): <devices> host devices (the 1-device cases use the first of them), and XLA's
+XLA_FLAGS are set here before JAX starts, as `jaxtruck.configure_host` sets them (what XLA_FLAGS
+already sets wins): <devices> host devices (the 1-device cases use the first of them), and XLA's
 YNNPACK fusions for dots off unless --ynn-dots.
 """
 
@@ -74,9 +73,9 @@ from baselines import scipy_baseline as sb  # noqa: E402
 from baselines.equations import jaxtruck_parameters  # noqa: E402
 
 import jaxtruck as jt  # noqa: E402
-from jaxtruck.ensemble import parameter_sets, rollout  # noqa: E402
 from jaxtruck.sensitivity import PAPER_PARAMETERS as FREE  # noqa: E402
-from jaxtruck.solvers import RK4  # noqa: E402
+from jaxtruck.sim import RK4  # noqa: E402
+from jaxtruck.uncertainty import parameter_sets, rollout  # noqa: E402
 
 
 try:
@@ -116,16 +115,18 @@ def samples(n: int, seed: int = 0) -> np.ndarray:
     return THETA0 * (1.0 + 0.15 * u)
 
 
-def jt_solve(kind: str, tol_or_dt: float) -> dict:
-    """simulate keywords: ("tsit5", rtol) adaptive with atol = rtol / 100, ("rk4", dt) in
-    Diffrax's loop, ("rk4-scan", dt) the same steps in a lax.scan, ("dopri8", tol)."""
+def jt_solve(kind: str, tol_or_dt: float) -> jt.SolveConfig:
+    """("tsit5", rtol) adaptive with atol = rtol / 100, ("rk4", dt) in Diffrax's loop,
+    ("rk4-scan", dt) the same steps in a lax.scan, ("dopri8", tol)."""
     if kind == "tsit5":
-        return dict(rtol=tol_or_dt, atol=tol_or_dt / 100)
+        return jt.SolveConfig(rtol=tol_or_dt, atol=tol_or_dt / 100)
     if kind == "dopri8":
-        return dict(solver=dfx.Dopri8(), rtol=tol_or_dt, atol=tol_or_dt)
+        return jt.SolveConfig(solver=dfx.Dopri8(), rtol=tol_or_dt, atol=tol_or_dt)
     if kind == "rk4-scan":  # the same RK4 steps in a lax.scan (simulate's fixed_steps)
-        return dict(solver=RK4(), dt0=tol_or_dt, fixed_steps=int(round(T_END / tol_or_dt)))
-    return dict(solver=RK4(), stepsize_controller=dfx.ConstantStepSize(), dt0=tol_or_dt)
+        return jt.SolveConfig(solver=RK4(), dt0=tol_or_dt,
+                              fixed_steps=int(round(T_END / tol_or_dt)))
+    return jt.SolveConfig(solver=RK4(), stepsize_controller=dfx.ConstantStepSize(),
+                          dt0=tol_or_dt)
 
 
 def jt_single(kind, tol_or_dt):
@@ -134,7 +135,7 @@ def jt_single(kind, tol_or_dt):
 
     @jax.jit
     def run(p):
-        tr = jt.simulate(MODEL, SCEN, p, ts=ts, outputs=False, validate=False, **solve)
+        tr = jt.simulate(MODEL, SCEN, p, ts=ts, outputs=False, validate=False, solve=solve)
         return tr.x, tr.num_steps
     return run
 
@@ -189,7 +190,7 @@ def jt_ensemble(kind, tol_or_dt, devices):
 
     def run(ps):
         return rollout(MODEL, SCEN, ps, ts=TS, devices=devices, chunk_size=args.chunk_size,
-                       **solve)
+                       solve=solve)
     return run
 
 
@@ -351,12 +352,12 @@ def case_throughput():
 
 
 def jt_sens(kind, v):
-    solve = dict(jt_solve(kind, v), adjoint=dfx.ForwardMode())
+    solve = jt_solve(kind, v).replace(adjoint=dfx.ForwardMode())
     ts = jnp.asarray(TS, DTYPE)
 
     def x_of(theta):
         p = P.with_values(FREE, theta)
-        return jt.simulate(MODEL, SCEN, p, ts=ts, outputs=False, validate=False, **solve).x
+        return jt.simulate(MODEL, SCEN, p, ts=ts, outputs=False, validate=False, solve=solve).x
     return jax.jit(jax.jacfwd(x_of)), jax.jit(x_of)
 
 
@@ -551,7 +552,7 @@ def case_compile_cache():
                                            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
                                            "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"})):
             # one device, the YNNPACK setting of this run
-            from jaxtruck.host import host_flags
+            from jaxtruck._host import host_flags
 
             e = dict(os.environ, XLA_FLAGS=host_flags(ynn_dots=args.ynn_dots, flags=""))
             e.update(env)

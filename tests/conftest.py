@@ -13,6 +13,6 @@ def ic_protocol():
     """The paper's protocol on the increasing curve at the nominal parameters (shared by the
     ensemble and propagation tests: the nominal closed-loop run takes a few seconds)."""
     import jaxtruck as jt
-    from jaxtruck.ensemble import make_protocol
+    from jaxtruck.uncertainty import make_protocol
 
     return make_protocol(jt.increasing_curve(), jt.TruckParams.nominal())

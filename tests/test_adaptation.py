@@ -10,11 +10,9 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.adaptation import SpeedAdaptation, adapt, evaluate
-from jaxtruck.controllers import Resumed, SpeedLimited
-from jaxtruck.distributions import Uniform
-from jaxtruck.sensitivity import PAPER_PARAMETERS
-from jaxtruck.warning import LANE_DEPARTURE, Level
+from jaxtruck.safety import LANE_DEPARTURE, Level, SpeedAdaptation, adapt, evaluate
+from jaxtruck.sim import Resumed, SpeedLimited
+from jaxtruck.uncertainty import PAPER_PARAMETERS, Uniform
 
 
 P = jt.TruckParams.nominal()
@@ -91,13 +89,14 @@ def test_settings_are_checked_with_units():
 # ---------------------------------------------------------------- the loop (one compile)
 N_PLANTS, N_MODELS = 4, 24
 DIST = Uniform.relative(P, PAPER_PARAMETERS, 0.15)
-SOLVE = dict(rtol=1e-6, atol=1e-8)  # as the CLI passes them: the CLI test reuses the compile
+# as the CLI passes them: the CLI test reuses the compile
+SOLVE = jt.SolveConfig(rtol=1e-6, atol=1e-8)
 
 
 @pytest.fixture(scope="module")
 def ic_eval():
     return evaluate(MODEL, jt.increasing_curve(), DIST, plants=N_PLANTS, samples=N_MODELS,
-                    seed=3, **SOLVE)
+                    seed=3, solve=SOLVE)
 
 
 def test_warn_only_loop_reproduces_the_plain_closed_loop(ic_eval, ic_protocol):
@@ -137,7 +136,7 @@ def test_no_false_alarm_on_a_gentle_curve(ic_eval):
     sc = jt.increasing_curve(radius=35.0 / 0.6)
     plants = jax.tree.map(lambda a: jnp.broadcast_to(a, (N_PLANTS + 2,) + jnp.shape(a)), P)
     models = DIST.sample(jax.random.split(jax.random.key(3))[1], N_MODELS)
-    run = adapt(MODEL, sc, plants, models, nominal=P, **SOLVE)
+    run = adapt(MODEL, sc, plants, models, nominal=P, solve=SOLVE)
     along = run.t_decision <= sc.duration
     assert np.all(run.level[:, along] < Level.WARNING)
 
@@ -193,9 +192,9 @@ import sys, jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np
 import jaxtruck as jt
-from jaxtruck.adaptation import adapt
-from jaxtruck.distributions import Uniform
-from jaxtruck.sensitivity import PAPER_PARAMETERS
+from jaxtruck.safety import adapt
+from jaxtruck.uncertainty import Uniform
+from jaxtruck.uncertainty import PAPER_PARAMETERS
 assert jax.device_count() == 2
 p = jt.TruckParams.nominal()
 dist = Uniform.relative(p, PAPER_PARAMETERS, 0.15)

@@ -1,4 +1,6 @@
-"""The one-way data flow of architecture.md, checked on the source."""
+"""The layout: data flows one way through the subpackages (parameters -> physics -> closed loop
+-> studies -> faces), matplotlib only in `plotting`, private modules behind a public front,
+and no module or function too long to read. Checked on the source."""
 
 import ast
 from pathlib import Path
@@ -8,66 +10,115 @@ import pytest
 
 PKG = Path(__file__).parent.parent / "jaxtruck"
 
-# module -> sibling modules it may import (architecture.md: an arrow means "is used by")
+BASE = {"_core", "_errors", "_host", "_versions", "_compat"}  # what every layer may use
+# part -> parts it may import (an arrow means "is used by")
 ALLOWED = {
-    "params": set(),
-    "state": {"params"},
-    "kinematics": set(),
-    "tyres": set(),
-    "forces": set(),
-    "model": {"params", "state", "kinematics", "tyres", "forces"},
-    "paths": set(),
-    "controllers": {"state", "paths"},
-    "scenarios": {"controllers", "state", "paths"},
-    "simulate": {"model", "params", "scenarios", "state", "controllers", "paths", "kinematics",
-                 "solvers"},
-    "sensitivity": {"controllers", "model", "params", "scenarios", "simulate", "state"},
-    "distributions": {"params"},
-    "ensemble": {"controllers", "distributions", "model", "params", "scenarios", "simulate"},
-    "propagation": {"distributions", "ensemble", "paths", "simulate"},
-    "warning": {"params", "simulate"},
-    "adaptation": {"controllers", "distributions", "ensemble", "model", "params", "scenarios",
-                   "simulate", "warning"},
-    "io": {"params", "model", "state"},
-    # estimation makes recordings (io's data format) of synthetic runs
-    # and hands its estimate to the ensembles as a distribution
-    "estimation": {"controllers", "distributions", "io", "model", "params", "scenarios",
-                   "simulate", "state"},
-    # a learned residual of the hybrid model: features of the state
-    "residual": {"state", "tyres"},
-    # the paper's studies, on the library's public pieces; its claims and report: no imports
-    "paper": {"adaptation", "distributions", "ensemble", "estimation", "model", "params",
-              "propagation", "scenarios", "sensitivity", "warning"},
-    "report": set(),
-    "plotting": set(),
-    "solvers": set(),
-    # settings of XLA's CPU backend (before JAX starts it)
-    "host": set(),
+    "_core": set(), "_errors": set(), "_host": set(), "_versions": set(),
+    "model": BASE,
+    "sim": BASE | {"model"},
+    "io": BASE | {"model", "sim"},
+    "uncertainty": BASE | {"model", "sim", "io"},
+    "safety": BASE | {"model", "sim", "io", "uncertainty"},
+    "estimation": BASE | {"model", "sim", "io", "uncertainty"},
+    "plotting": BASE | {"model", "io"},
+    "paper": BASE | {"model", "sim", "io", "uncertainty", "safety", "estimation", "plotting"},
+    "cli": BASE | {"model", "sim", "io", "uncertainty", "safety", "estimation", "plotting",
+                   "paper"},
 }
+FRONT = {"__init__", "_compat"}  # the package's front and the 0.9 import paths
+PHYSICS_KERNELS = {"_evaluate", "mass_and_forcing_ad"}  # one evaluation of the model each
+MAX_MODULE_LINES, MAX_FUNCTION_LINES, MAX_COMMAND_LINES = 400, 60, 110  # lines
 
 
-def _imports(path: Path) -> tuple[set[str], set[str]]:
-    siblings, external = set(), set()
+def _part(path: Path) -> str:
+    rel = path.relative_to(PKG)
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
+def _modules():
+    return sorted(PKG.rglob("*.py"))
+
+
+def _imports(path: Path):
+    """(parts of jaxtruck it imports, modules of its own subpackage it imports, external
+    top-level packages, absolute imports of jaxtruck)."""
+    parts, siblings, external, absolute = set(), set(), set(), False
+    depth = len(path.relative_to(PKG).parts) - 1  # 0 for top-level modules
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom):
-            if node.level == 1:
-                siblings |= {node.module} if node.module else {a.name for a in node.names}
-            elif node.module:
-                external.add(node.module.split(".")[0])
+        if isinstance(node, ast.ImportFrom) and node.level:
+            up = node.level - 1  # 0: this folder
+            names = ([node.module] if node.module else [a.name for a in node.names])
+            for name in names:
+                first = name.split(".")[0]
+                if up == 0 and depth == 1:
+                    siblings.add(first)
+                elif up == depth:  # from the package root
+                    parts.add(first)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            external.add(node.module.split(".")[0])
         elif isinstance(node, ast.Import):
             external |= {a.name.split(".")[0] for a in node.names}
-    return siblings, external
+    absolute = "jaxtruck" in external
+    return parts, siblings, external - {"jaxtruck"}, absolute
 
 
-@pytest.mark.parametrize("module", sorted(ALLOWED))
-def test_imports_follow_the_data_flow(module):
-    siblings, external = _imports(PKG / f"{module}.py")
-    assert siblings <= ALLOWED[module], siblings - ALLOWED[module]
-    assert "jaxtruck" not in external  # siblings are imported relatively
-    if module != "plotting":
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(PKG)))
+def test_imports_follow_the_data_flow(path):
+    part = _part(path)
+    parts, _, external, absolute = _imports(path)
+    assert not absolute, "inside the package, import relatively"
+    if part in FRONT:
+        return
+    assert part in ALLOWED, f"{part} has no place in the layout"
+    assert parts - {part} <= ALLOWED[part], parts - {part} - ALLOWED[part]
+    if part != "plotting":
         assert "matplotlib" not in external
 
 
-def test_every_module_is_covered():
-    modules = {p.stem for p in PKG.glob("*.py")} - {"__init__", "cli"}
-    assert modules == set(ALLOWED)
+def test_no_cycle_between_the_modules_of_a_subpackage():
+    graph = {}
+    for path in _modules():
+        if len(path.relative_to(PKG).parts) == 2:
+            _, siblings, _, _ = _imports(path)
+            graph[(path.parent.name, path.stem)] = {(path.parent.name, s) for s in siblings
+                                                    if s != "__init__"}
+    state = {}
+
+    def visit(node, trail):
+        if state.get(node) == "done":
+            return
+        assert state.get(node) != "open", f"import cycle: {trail + [node]}"
+        state[node] = "open"
+        for nxt in graph.get(node, ()):
+            if nxt[1] != "__init__" and node[1] != "__init__":
+                visit(nxt, trail + [node])
+        state[node] = "done"
+
+    for node in graph:
+        visit(node, [])
+
+
+def test_subpackages_keep_their_modules_private_behind_a_front():
+    for path in _modules():
+        rel = path.relative_to(PKG)
+        if len(rel.parts) == 2 and path.stem not in ("__init__", "__main__"):
+            assert path.stem.startswith("_"), f"{rel}: a subpackage's modules are private"
+    for front in PKG.glob("*/__init__.py"):
+        for node in ast.parse(front.read_text()).body:
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module:
+                for a in node.names:  # `X as X`: an explicit re-export (pyright, mkdocstrings)
+                    assert a.asname == a.name, f"{front.parent.name}: {a.name} without `as`"
+
+
+def test_no_module_or_function_is_too_long():
+    for path in _modules():
+        text = path.read_text()
+        assert len(text.splitlines()) <= MAX_MODULE_LINES, path
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef) and node.name not in PHYSICS_KERNELS:
+                body = node.body[1:] if ast.get_docstring(node) else node.body
+                lines = node.end_lineno - body[0].lineno + 1 if body else 0
+                assert lines <= MAX_FUNCTION_LINES, f"{path.name}: {node.name} has {lines} lines"
+    for path in (PKG / "cli").glob("_*.py"):
+        if path.stem != "_common":
+            assert len(path.read_text().splitlines()) <= MAX_COMMAND_LINES, path

@@ -103,7 +103,7 @@ def test_compiled_c_rk4_equals_jaxtruck_rk4(tmp_path):
     import diffrax as dfx
     from baselines import casadi_baseline as cb
 
-    from jaxtruck.solvers import RK4
+    from jaxtruck.sim import RK4
 
     p = jt.TruckParams.nominal()
     d = jaxtruck_parameters(p)

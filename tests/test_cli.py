@@ -114,7 +114,7 @@ def test_sensitivity_rejects_closed_loop_without_path_and_bad_names(tmp_path):
 
 
 def test_sensitivity_runs_in_float32(tmp_path):
-    from jaxtruck.sensitivity import sensitivities
+    from jaxtruck.uncertainty import sensitivities
 
     out = tmp_path / "f32.npz"
     r = _run("sensitivity", "--float32", "--wrt", "trailer.h", "--rtol", "1e-5", "--atol",
@@ -160,7 +160,7 @@ def test_predict_writes_the_layout_and_figures(tmp_path):
 
 def test_predict_rejects_bad_input_with_the_unit():
     r = _run("predict", "--eps", "5")
-    assert r.returncode == 2 and "--eps" in r.stderr and "fraction" in r.stderr
+    assert r.returncode == 2 and "eps" in r.stderr and "fraction" in r.stderr
     r = _run("predict", "--devices=0")
     assert r.returncode != 0 and "--devices must be an integer >= 1" in r.stderr
     r = _run("predict", "--eps", "0.1,0.10")
@@ -176,7 +176,8 @@ def test_bench_runs_the_suite_of_the_checkout(capfd, monkeypatch):
 
     r = _run("bench", "--help")
     assert r.returncode == 0 and "usage: run.py" in r.stdout and "--cases" in r.stdout
-    monkeypatch.setattr(cli, "_find_suite", lambda: None)
+    assert "deprecated" in r.stderr and "python benchmarks/run.py" in r.stderr
+    monkeypatch.setattr(cli._bench, "find_suite", lambda: None)
     assert cli.main(["bench", "--cases", "flops"]) == 2
     assert "source checkout" in capfd.readouterr().err
 
@@ -184,7 +185,8 @@ def test_bench_runs_the_suite_of_the_checkout(capfd, monkeypatch):
 def test_a_newcomers_mistakes_get_one_line_that_says_what_to_do(tmp_path):
     """A scenario that does not exist, a typo in a parameter name, an unwritable output
     folder: exit status 2 and one line on stderr naming the problem and the way out."""
-    cases = [(("simulate", "--scenario", "ramp"), ["invalid choice: 'ramp'", "--help"]),
+    cases = [(("simulate", "--scenario", "ramp"), ["unknown scenario 'ramp'",
+                                                   "did you mean ramp-steer"]),
              (("smulate",), ["invalid choice: 'smulate'", "jaxtruck --help"]),
              (("simulate", "--set", "trailer.mass=3"),
               ["unknown parameter 'trailer.mass'", "did you mean trailer.m", "jaxtruck params"]),

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.distributions import LogNormal, MultivariateNormal, Normal, Uniform, sigma_points
-from jaxtruck.sensitivity import PAPER_PARAMETERS
+from jaxtruck.uncertainty import (
+    PAPER_PARAMETERS,
+    LogNormal,
+    MultivariateNormal,
+    Normal,
+    Uniform,
+    sigma_points,
+)
 
 
 P = jt.TruckParams.nominal()

@@ -11,9 +11,15 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.distributions import Uniform
-from jaxtruck.ensemble import STATUS, make_protocol, parameter_sets, predict, rollout
-from jaxtruck.sensitivity import PAPER_PARAMETERS
+from jaxtruck.uncertainty import (
+    PAPER_PARAMETERS,
+    STATUS,
+    Uniform,
+    make_protocol,
+    parameter_sets,
+    predict,
+    rollout,
+)
 
 
 P = jt.TruckParams.nominal()
@@ -131,7 +137,7 @@ def test_failed_members_are_flagged_and_leave_the_others_bit_identical(ic_protoc
     bad = clean.copy()
     bad[2, 0] = np.nan  # trailer mass NaN: out of range, not run
     bad[5, 5] = 1e-4  # relaxation length 0.1 mm: stiff, exhausts max_steps
-    kw = dict(controller=pr.replay, summary=_states, max_steps=400)
+    kw = dict(controller=pr.replay, summary=_states, solve=jt.SolveConfig(max_steps=400))
     runs = {}
     for name, values in (("clean", clean), ("bad", bad)):
         params, x0, ts = _window_batch(pr, 10, values)
@@ -179,9 +185,9 @@ SCRIPT = textwrap.dedent("""
     jax.config.update("jax_enable_x64", True)
     import numpy as np
     import jaxtruck as jt
-    from jaxtruck.distributions import Uniform
-    from jaxtruck.ensemble import make_protocol, predict
-    from jaxtruck.sensitivity import PAPER_PARAMETERS
+    from jaxtruck.uncertainty import Uniform
+    from jaxtruck.uncertainty import make_protocol, predict
+    from jaxtruck.uncertainty import PAPER_PARAMETERS
     assert len(jax.devices()) == 2, jax.devices()
     p = jt.TruckParams.nominal()
     pr = make_protocol(jt.increasing_curve(), p)
@@ -233,9 +239,9 @@ MULTIHOST = textwrap.dedent("""
     jax.config.update("jax_enable_x64", True)
     import numpy as np
     import jaxtruck as jt
-    from jaxtruck.distributions import Uniform
-    from jaxtruck.ensemble import make_protocol, predict
-    from jaxtruck.sensitivity import PAPER_PARAMETERS
+    from jaxtruck.uncertainty import Uniform
+    from jaxtruck.uncertainty import make_protocol, predict
+    from jaxtruck.uncertainty import PAPER_PARAMETERS
     assert jax.process_count() == 2 and len(jax.devices()) == 2
     p = jt.TruckParams.nominal()
     pr = make_protocol(jt.increasing_curve(), p)

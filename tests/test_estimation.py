@@ -2,6 +2,7 @@
 Jacobian, and (slow-marked: each fit compiles for 1-2 minutes) recovery of parameters from
 synthetic recordings, the standard errors against 20 noise seeds, held-out fit %."""
 
+import diffrax as dfx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -9,11 +10,12 @@ import pytest
 import jaxtruck as jt
 from jaxtruck.estimation import Experiment, Transform, fit, fit_percent, signal_scales
 from jaxtruck.io import Recording
-from jaxtruck.simulate import trajectory_columns
+from jaxtruck.sim import trajectory_columns
 
 
 P = jt.TruckParams.nominal()
 MODEL = jt.TractorSemitrailer()
+FORWARD = jt.SolveConfig(adjoint=dfx.ForwardMode())
 MEASURED = ("vx", "yaw_rate_t", "yaw_rate_s", "roll_t", "roll_s", "ay_t", "ay_s",
             "articulation")
 
@@ -223,16 +225,17 @@ def test_multiple_shooting_layout_and_block_jacobian():
     output residuals are the output-error residuals sample for sample and the defects vanish;
     the block Jacobian (k + n_y tangents per segment) equals forward mode over every unknown
     (a second method)."""
-    import diffrax as dfx
+
     import equinox as eqx
     import jax
 
-    from jaxtruck.estimation import Problem, Segments, _state_history
+    from jaxtruck.estimation import Problem, Segments
+    from jaxtruck.estimation._fit import _state_history
 
     e = _short_run()
     free = ("axles.front.C_alpha",)
     start = P.with_values(free, P.values(free) * 1.2)
-    solve = dict(rtol=1e-10, atol=1e-12)
+    solve = jt.SolveConfig(rtol=1e-10, atol=1e-12)
     hist = np.asarray(_state_history(MODEL, start, (e,), solve)[0])
     scale = np.maximum(hist.std(axis=0), 1e-3)
     ms = Segments.cut(e, 1.0, hist, scale)
@@ -244,8 +247,8 @@ def test_multiple_shooting_layout_and_block_jacobian():
     pb_ms = Problem(MODEL, start, tf, (ms,), (s,))
     pb_oe = Problem(MODEL, start, tf, (oe,), (s,))
     w = jnp.zeros(pb_ms.n_unknowns)
-    r_ms = np.asarray(eqx.filter_jit(lambda w: pb_ms.residuals(w, **solve))(w))
-    r_oe = np.asarray(eqx.filter_jit(lambda w: pb_oe.residuals(w[:1], **solve))(w))
+    r_ms = np.asarray(eqx.filter_jit(lambda w: pb_ms.residuals(w, solve))(w))
+    r_oe = np.asarray(eqx.filter_jit(lambda w: pb_oe.residuals(w[:1], solve))(w))
     n_out = ms.mask.size
     idx = np.minimum(np.arange(2)[:, None] * 20 + np.arange(21), 40)
     laid = r_oe.reshape(e.y.shape)[idx] * np.asarray(ms.mask)
@@ -254,7 +257,7 @@ def test_multiple_shooting_layout_and_block_jacobian():
     # the block Jacobian against plain forward mode over all 1 + 24 unknowns
     w = 0.01 * jnp.arange(pb_ms.n_unknowns) / pb_ms.n_unknowns
     r, J = eqx.filter_jit(lambda w: pb_ms.residuals_and_jacobian(w))(w)
-    J2 = eqx.filter_jit(jax.jacfwd(lambda w: pb_ms.residuals(w, adjoint=dfx.ForwardMode())))(w)
+    J2 = eqx.filter_jit(jax.jacfwd(lambda w: pb_ms.residuals(w, FORWARD)))(w)
     assert J.shape == (n_out + 24, 1 + 24)
     np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
 
@@ -264,17 +267,18 @@ def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
     unknowns are theta, the weights, then the nodes; the block Jacobian has a column for
     each, in that order, equal to plain forward mode over every unknown; a ridge
     (`weight_decay` 0.04) appends the rows 0.2 w of the weights, with their Jacobian."""
-    import diffrax as dfx
+
     import equinox as eqx
     import jax
 
-    from jaxtruck.estimation import Problem, Segments, _state_history
-    from jaxtruck.residual import SaturationResidual
+    from jaxtruck.estimation import Problem, Segments
+    from jaxtruck.estimation._fit import _state_history
+    from jaxtruck.model import SaturationResidual
 
     e = _short_run()
     free = ("axles.front.C_alpha",)
     model = jt.TractorSemitrailer(tyre=SaturationResidual.init(knots=(0.02, 0.05, 0.1)))
-    solve = dict(rtol=1e-10, atol=1e-12)
+    solve = jt.SolveConfig(rtol=1e-10, atol=1e-12)
     hist = np.asarray(_state_history(model, P, (e,), solve)[0])
     ms = Segments.cut(e, 1.0, hist, np.maximum(hist.std(axis=0), 1e-3))
     s = jnp.asarray([signal_scales([e])[n] for n in e.measured])
@@ -284,7 +288,7 @@ def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
     w = (0.01 * jnp.arange(pb.n_unknowns) / pb.n_unknowns).at[1:4].set(
         jnp.array([0.3, 0.2, 0.1]))
     r, J = eqx.filter_jit(lambda w: pb.residuals_and_jacobian(w))(w)
-    J2 = eqx.filter_jit(jax.jacfwd(lambda w: pb.residuals(w, adjoint=dfx.ForwardMode())))(w)
+    J2 = eqx.filter_jit(jax.jacfwd(lambda w: pb.residuals(w, FORWARD)))(w)
     assert J.shape == J2.shape == (r.shape[0], 28)
     np.testing.assert_allclose(np.asarray(r[-3:]), 0.2 * np.asarray(w[1:4]), rtol=1e-12)
     assert list(pb.row_signals()[-3:]) == [-1, -1, -1]
@@ -295,7 +299,7 @@ def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
 def test_fit_rejects_bad_settings():
     import jax
 
-    from jaxtruck.residual import ResidualForces
+    from jaxtruck.model import ResidualForces
 
     e = _short_run()
     with pytest.raises(ValueError, match="loss"):

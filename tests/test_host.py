@@ -1,4 +1,4 @@
-"""`jaxtruck.host`: XLA_FLAGS for the CPU backend, set before JAX starts it."""
+"""`jaxtruck.configure_host`: XLA_FLAGS for the CPU backend, set before JAX starts it."""
 
 import os
 import subprocess
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.ensemble import parameter_sets, rollout
-from jaxtruck.host import DEVICES_FLAG, YNN_FLAG, _jaxlib_knows, configure_host, host_flags
+from jaxtruck._host import DEVICES_FLAG, YNN_FLAG, _jaxlib_knows, configure_host, host_flags
+from jaxtruck.uncertainty import parameter_sets, rollout
 
 
 def test_flags_the_user_set_win():
@@ -41,13 +41,14 @@ _CHILD = """
 import sys, numpy as np, jax
 jax.config.update("jax_enable_x64", True)
 import jaxtruck as jt
-from jaxtruck.ensemble import parameter_sets, rollout
+from jaxtruck.uncertainty import parameter_sets, rollout
 flags = jt.configure_host(2)
 sc = jt.Scenario(name="r", duration=1.0, speed=50 / 3.6, controller=jt.OpenLoop(
     steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
 p = jt.TruckParams.nominal()
 ps = parameter_sets(p, ("trailer.m", "trailer.h"), np.array([[3.0e4, 2.0], [4.0e4, 2.3]] * 2))
-ens = rollout(jt.TractorSemitrailer(), sc, ps, solver=jt.RK4(), dt0=0.05, fixed_steps=20)
+ens = rollout(jt.TractorSemitrailer(), sc, ps,
+              solve=jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20))
 np.savez(sys.argv[1], x=ens.trajectory.x, devices=jax.device_count(), flags=flags)
 """
 
@@ -66,8 +67,8 @@ def test_configured_process_gets_its_devices_and_the_same_states(tmp_path):
         steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
     ps = parameter_sets(jt.TruckParams.nominal(), ("trailer.m", "trailer.h"),
                         jnp.array([[3.0e4, 2.0], [4.0e4, 2.3]] * 2))
-    ens = rollout(jt.TractorSemitrailer(), sc, ps, solver=jt.RK4(), dt0=0.05, fixed_steps=20,
-                  devices=jax.devices()[:1])
+    ens = rollout(jt.TractorSemitrailer(), sc, ps, devices=jax.devices()[:1],
+                  solve=jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20))
     x = np.asarray(ens.trajectory.x)
     assert np.all(np.isfinite(x)) and np.abs(x[:, -1, 1]).max() > 1e-3  # it did steer
     np.testing.assert_allclose(child["x"], x, rtol=1e-12, atol=1e-12)

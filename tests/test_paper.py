@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck import paper, report
+from jaxtruck import paper, paper as report
 
 
 ROOT = Path(__file__).parent.parent
@@ -159,8 +159,8 @@ def test_truth_is_the_shipped_data_sets():
 def test_oscillation_count_of_a_sine():
     t = np.linspace(0.0, 3.0, 601)
     rate = 0.05 * np.sin(2 * np.pi * t)  # three cycles above 0.02 rad/s: 5 reversals
-    assert int(paper._oscillating(rate[None])[0]) == 5
-    assert int(paper._oscillating(0.01 * rate[None])[0]) == 0  # below the threshold
+    assert int(paper.oscillation_count(rate[None])[0]) == 5
+    assert int(paper.oscillation_count(0.01 * rate[None])[0]) == 0  # below the threshold
 
 
 # ------------------------------------------------------------------ the command
@@ -173,7 +173,7 @@ def test_bad_stage_and_unwritable_folder_give_one_clear_line(tmp_path):
     blocker.write_text("x")
     r = subprocess.run(_cli("paper", "--quick", "--out", str(blocker / "sub")),
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and "cannot write into --out" in r.stderr
+    assert r.returncode == 2 and "cannot write into" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.special import fresnel
 
-from jaxtruck import paths as P
+from jaxtruck import sim as P
 
 
 def test_arc_and_straight_geometry():

@@ -6,16 +6,17 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.distributions import Normal, Uniform
-from jaxtruck.propagation import (
+from jaxtruck.uncertainty import (
+    PAPER_PARAMETERS,
+    Normal,
     PeakLateral,
     PeakRoll,
+    Uniform,
     linearised,
     monte_carlo,
     unscented,
     worst_case,
 )
-from jaxtruck.sensitivity import PAPER_PARAMETERS
 
 
 P = jt.TruckParams.nominal()
@@ -103,7 +104,7 @@ def test_methods_refuse_a_distribution_of_another_truck(ic_protocol):
 def test_a_failing_sigma_point_is_reported(ic_protocol):
     """LogNormal sigma points are symmetric: at a large spread the lower ones go negative and
     are out of range; the transform says so instead of returning NaN statistics."""
-    from jaxtruck.distributions import LogNormal
+    from jaxtruck.uncertainty import LogNormal
 
     with pytest.raises(RuntimeError, match="sigma points failed"):
         unscented(ic_protocol, LogNormal.relative(P, ("axles.trailer.sigma",), 1.5),

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.residual import ResidualForces, features
-from jaxtruck.state import SL_RATES, straight_running
+from jaxtruck.model import SL_RATES, ResidualForces, features, straight_running
 
 
 P = jt.TruckParams.nominal()
@@ -81,7 +80,7 @@ def test_saturation_residual_spans_the_friction_circle_and_starts_as_the_physics
     b it is the friction circle at mu = b (`LinearTyre(saturate=True)`, an independent
     implementation); below the first knot it is the base whatever the weights; and its curve
     g(u) = u s(u) is the linear spline its docstring names (slopes from finite differences)."""
-    from jaxtruck.residual import SaturationResidual
+    from jaxtruck.model import SaturationResidual
 
     rng = np.random.default_rng(0)
     alpha = jnp.asarray(rng.uniform(-0.15, 0.15, 64))
@@ -167,7 +166,7 @@ def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
     identified and within 3 standard errors of the truth; the physics misses at least 20 of
     the 28 held-out signals. About 8 minutes."""
     from jaxtruck.estimation import fit, fits, predictions, signal_scales
-    from jaxtruck.residual import SaturationResidual
+    from jaxtruck.model import SaturationResidual
 
     plant, truth, train, test = _saturating_data()
     free = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha")

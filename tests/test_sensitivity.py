@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import jaxtruck as jt
 from jaxtruck import (
     ParameterError,
     TractorSemitrailer,
@@ -16,7 +17,7 @@ from jaxtruck import (
     ramp_steer,
     simulate,
 )
-from jaxtruck.sensitivity import (
+from jaxtruck.uncertainty import (
     PAPER_PARAMETERS,
     RANKED_SIGNALS,
     importance,
@@ -29,7 +30,7 @@ from jaxtruck.sensitivity import (
 # the paper's six and five tractor / axle / coupling parameters (one of them zero-valued)
 WRT = PAPER_PARAMETERS + ("tractor.m", "axles.front.C_alpha", "axles.drive.C_alpha",
                           "fifth_wheel.k5", "tractor.Ixz")
-TIGHT = dict(solver=dfx.Dopri8(), rtol=1e-12, atol=1e-12)
+TIGHT = jt.SolveConfig(solver=dfx.Dopri8(), rtol=1e-12, atol=1e-12)
 
 
 def mismatch(a, b, upto=None, floor=1e-3):
@@ -46,8 +47,8 @@ def mismatch(a, b, upto=None, floor=1e-3):
 def ramp():
     p = TruckParams.nominal()
     sc = ramp_steer()
-    out = {m: sensitivities(sc, p, WRT, method=m, **TIGHT) for m in ("jacfwd", "ode")}
-    out["central"] = sensitivities(sc, p, WRT, method="central", rel_step=1e-4, **TIGHT)
+    out = {m: sensitivities(sc, p, WRT, method=m, solve=TIGHT) for m in ("jacfwd", "ode")}
+    out["central"] = sensitivities(sc, p, WRT, method="central", rel_step=1e-4, solve=TIGHT)
     # the paper's scenario ends with the inner drive wheel lifting off (its load is clipped at
     # zero: the vector field has a kink there); the agreement is checked up to that instant
     traj = simulate(TractorSemitrailer(), sc, p, rtol=1e-10, atol=1e-10)
@@ -104,7 +105,7 @@ def test_ranking_does_not_depend_on_parameter_units(ramp):
 
     def roll_s(q_tonnes):
         traj = simulate(TractorSemitrailer(), sc, p.set("trailer.m", 1000.0 * q_tonnes),
-                        adjoint=dfx.ForwardMode(), outputs=False, validate=False, **TIGHT)
+                        adjoint=dfx.ForwardMode(), outputs=False, validate=False, solve=TIGHT)
         return traj.state("roll_s")
 
     q = jnp.asarray(32.0)
@@ -127,7 +128,7 @@ def test_importance_ranks_outline_parameters_last():
 def test_closed_loop_ic_matches_central_differences():
     p, sc = TruckParams.nominal(), increasing_curve()
     wrt = ("trailer.m", "axles.trailer.C_alpha", "axles.front.C_alpha")
-    loose = dict(rtol=1e-10, atol=1e-10)
+    loose = dict(solve=jt.SolveConfig(rtol=1e-10, atol=1e-10))
     closed = sensitivities(sc, p, wrt, open_loop=False, **loose)
     fd = sensitivities(sc, p, wrt, open_loop=False, method="central", rel_step=1e-4, **loose)
     err = mismatch(closed.normalised, fd.normalised)
@@ -149,8 +150,8 @@ def test_open_loop_driver_reproduces_the_closed_loop_run():
     p, sc = TruckParams.nominal(), increasing_curve(duration=8.0)
     model = TractorSemitrailer()
     ref = simulate(model, sc, p, rtol=1e-10, atol=1e-10, outputs=False)
-    rep = simulate(model, sc, p, controller=open_loop_driver(sc, p, rtol=1e-10, atol=1e-10),
-                   rtol=1e-10, atol=1e-10, outputs=False)
+    driver = open_loop_driver(sc, p, solve=jt.SolveConfig(rtol=1e-10, atol=1e-10))
+    rep = simulate(model, sc, p, controller=driver, rtol=1e-10, atol=1e-10, outputs=False)
     np.testing.assert_allclose(np.asarray(rep.x), np.asarray(ref.x), atol=1e-5)
 
 

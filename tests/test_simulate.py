@@ -13,7 +13,7 @@ import pytest
 import jaxtruck as jt
 from helpers import central_diff
 from jaxtruck import TractorSemitrailer, TruckParams
-from jaxtruck.params import _resolve
+from jaxtruck.model._fields import resolve as _resolve
 
 
 MODEL = TractorSemitrailer()

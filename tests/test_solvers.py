@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.ensemble import parameter_sets, rollout
+from jaxtruck.uncertainty import parameter_sets, rollout
 
 
 FIXED = dict(solver=jt.RK4(), stepsize_controller=dfx.ConstantStepSize())
@@ -51,7 +51,7 @@ def test_batch_equals_single_rollouts():
     p, sc = jt.TruckParams.nominal(), _ramp(1.0)
     vals = jnp.array([[3.0e4], [3.3e4], [2.7e4]])
     ps = parameter_sets(p, ("trailer.m",), vals)
-    ens = rollout(jt.TractorSemitrailer(), sc, ps, dt0=0.05, **FIXED)
+    ens = rollout(jt.TractorSemitrailer(), sc, ps, solve=jt.SolveConfig(dt0=0.05, **FIXED))
     for i, m in enumerate(np.asarray(vals)[:, 0]):
         one = jt.simulate(jt.TractorSemitrailer(), sc, p.update({"trailer.m": float(m)}),
                           dt0=0.05, outputs=False, **FIXED)
@@ -71,7 +71,8 @@ def test_scan_path_takes_the_same_steps_as_diffrax():
     np.testing.assert_allclose(scan.x, loop.x, rtol=1e-12, atol=1e-12)
     assert int(scan.num_steps) == 40 and bool(scan.success)
     ps = parameter_sets(p, ("trailer.m",), jnp.array([[3.0e4], [3.3e4]]))
-    ens = rollout(m, sc, ps, ts=ts, dt0=0.05, solver=jt.RK4(), fixed_steps=40)
+    ens = rollout(m, sc, ps, ts=ts,
+                  solve=jt.SolveConfig(dt0=0.05, solver=jt.RK4(), fixed_steps=40))
     one = jt.simulate(m, sc, p.update({"trailer.m": 3.3e4}), ts=ts, dt0=0.05, outputs=False,
                       **FIXED)
     np.testing.assert_allclose(ens.trajectory.x[1], one.x, rtol=1e-12, atol=1e-12)
@@ -109,13 +110,13 @@ def test_scan_path_rejects_save_times_off_its_grid():
                     fixed_steps=10)
     ps = parameter_sets(p, ("trailer.m",), jnp.array([[3.0e4]]))
     with pytest.raises(ValueError, match="step grid"):  # the scenario's 0.01 s save times
-        rollout(m, sc, ps, solver=jt.RK4(), dt0=0.05, fixed_steps=20)
+        rollout(m, sc, ps, solve=jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20))
 
 
 def test_scan_grid_check_allows_float32_rounding_only():
     """Save times held in float32 are off the step grid by their rounding (several 1e-6
     steps at step 100): accepted; half a step off is still an error."""
-    from jaxtruck.simulate import check_fixed_steps
+    from jaxtruck.sim import check_fixed_steps
 
     ts = np.linspace(0.0, 5.0, 101)
     check_fixed_steps(ts.astype(np.float32), 0.05, 100)

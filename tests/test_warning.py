@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
-from jaxtruck.simulate import PathOutputs
-from jaxtruck.warning import (
+from jaxtruck.safety import (
     INDICATORS,
     Level,
     Limits,
@@ -20,6 +19,7 @@ from jaxtruck.warning import (
     oscillations,
     severity,
 )
+from jaxtruck.sim import PathOutputs
 
 
 P = jt.TruckParams.nominal()

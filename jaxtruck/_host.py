@@ -1,0 +1,88 @@
+"""Settings of XLA's CPU backend, which it reads once, when JAX starts it (the first array or
+computation of the process): call `configure_host` before that. Importing jaxtruck does not
+start the backend, so `import jaxtruck; jaxtruck.configure_host(2)` works at the top of a
+script or notebook. The CLI and the benchmarks call it for you.
+
+Two settings matter for this workload (measured on the 2-core development machine,
+`benchmarks/README.md`):
+
+- **Host devices.** One XLA CPU device runs a batch on one core; splitting the host into N
+  devices (`--xla_force_host_platform_device_count=N`) lets `ensemble.rollout` shard a batch
+  over them: 1.5-1.9x on 2 cores.
+- **Small dots outside YNNPACK.** The model stores the values many kernels read with a product
+  by a small identity matrix (`model._materialise`), about eight per evaluation. XLA's CPU
+  backend hands every dot to a YNNPACK fusion by default, whose per-call overhead dominates a
+  2 x 2 product; with `--xla_cpu_experimental_ynn_fusion_type=` (empty: no YNNPACK fusions)
+  XLA emits them itself: the paper's window 1.2-1.3x faster, the ensemble throughput 1.2x,
+  with the same states (no difference at all in the window; `tests/test_host.py` checks
+  1e-12). The flag is experimental in XLA, so it is set only when this jaxlib knows it (an
+  unknown flag aborts the process).
+"""
+
+import mmap
+import os
+from pathlib import Path
+
+
+DEVICES_FLAG = "--xla_force_host_platform_device_count"
+YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type"
+
+
+def _jaxlib_knows(flag: str) -> bool:
+    """Whether the installed jaxlib's binary holds the flag's name (read without importing
+    jaxlib's extension, which would not start the backend but costs a second)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("jaxlib")
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    name = flag.lstrip("-").encode()
+    for lib in Path(next(iter(spec.submodule_search_locations))).glob("*.so"):
+        try:
+            with open(lib, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+                if m.find(name) >= 0:
+                    return True
+        except (OSError, ValueError):  # (an empty file cannot be mapped)
+            continue
+    return False
+
+
+def cores() -> int:
+    """The CPU cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def host_flags(devices: int | None = None, *, ynn_dots: bool = False,
+               flags: str | None = None) -> str:
+    """The XLA_FLAGS `configure_host` would set: `flags` (default the environment's) with
+    the device count (`devices` > 1) and the YNNPACK setting added where `flags` does not
+    already name them (what the user set wins)."""
+    flags = os.environ.get("XLA_FLAGS", "") if flags is None else flags
+    if devices is not None:
+        if int(devices) != devices or devices < 1:
+            raise ValueError(f"configure_host: devices must be an integer >= 1, got {devices!r}")
+        if devices > 1 and DEVICES_FLAG not in flags:
+            flags = f"{flags} {DEVICES_FLAG}={int(devices)}"
+    if not ynn_dots and YNN_FLAG not in flags and _jaxlib_knows(YNN_FLAG):
+        flags = f"{flags} {YNN_FLAG}="
+    return flags.strip()
+
+
+def configure_host(devices: int | None = None, *, ynn_dots: bool = False) -> str:
+    """Set this process's XLA_FLAGS for the CPU backend before JAX starts it.
+
+    - `devices`: split the host into this many XLA devices (default: leave the count alone;
+      `len(os.sched_getaffinity(0))` is one per core).
+    - `ynn_dots`: keep XLA's default of YNNPACK fusions for dots (default False: XLA emits
+      the model's small dots itself, faster here; see the module docstring).
+
+    Flags already in XLA_FLAGS win. Returns the XLA_FLAGS now set. `RuntimeError` if JAX's
+    backend has already started (the flags would be ignored silently)."""
+    from jax._src import xla_bridge
+
+    if xla_bridge.backends_are_initialized():
+        raise RuntimeError("configure_host: JAX's backend has already started (an array or a "
+                           "computation was made), so XLA would ignore new flags; call it "
+                           "first, right after the imports")
+    os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=ynn_dots)
+    return os.environ["XLA_FLAGS"]

@@ -1,0 +1,8 @@
+"""`python -m jaxtruck.cli`: the command line."""
+
+import sys
+
+from . import main
+
+
+sys.exit(main())

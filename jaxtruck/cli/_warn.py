@@ -1,0 +1,104 @@
+"""`jaxtruck warn`: rollover / lane-departure warning and speed adaptation on plants the
+supervisor does not know (the paper's Fig 7)."""
+
+import math
+import time
+
+import jax
+
+from ..io import WARN
+from ..model import PAPER_PARAMETERS, TractorSemitrailer
+from ..safety import LANE_DEPARTURE, ROLLOVER, Level, Limits, SpeedAdaptation, evaluate
+from ..uncertainty import Uniform
+from . import _common as c
+
+
+def register(sub):
+    p = sub.add_parser(
+        "warn", help="rollover / lane-departure warning and speed adaptation on unknown plants",
+        description="Draw --plants true vehicles and --samples disturbance models (separate "
+                    "draws) from U(mu - eps mu, mu + eps mu) over the --wrt parameters; run "
+                    "each plant through the scenario without and with the ensemble-based speed "
+                    "adaptation (a decision every --interval s from closed-loop predictions over "
+                    "--horizon s) and print the comparison and the checks. npz layout: "
+                    + WARN.text())
+    c.add_scenario(p, "increasing-curve", closed_loop_only=True)
+    c.add_params(p)
+    a = p.add_argument
+    a("--eps", type=float, default=0.15, help="relative half-width of the uniform "
+                                              "distribution (a fraction)")
+    a("--plants", type=int, default=50, help="true plants (unknown to the supervisor)")
+    a("--samples", type=int, default=100, help="the supervisor's sampled models")
+    a("--seed", type=int, default=0, help="random seed (same seed, same arrays)")
+    a("--roll-limit", type=float, default=4.0, help="roll limit [deg]")
+    a("--ltr-limit", type=float, default=0.8, help="load-transfer ratio limit [-]")
+    a("--indicators", default="auto", help="comma-separated indicators that act, of roll_t, "
+      "roll_s, ltr, lane (default auto: roll_t,roll_s,ltr on increasing-curve, where the "
+      "trailer's low-speed off-tracking leaves the lane at any speed; all four elsewhere)")
+    a("--interval", type=float, default=1.0, help="time between decisions [s]")
+    a("--horizon", type=float, default=5.0, help="prediction horizon [s]")
+    a("--wrt", default=",".join(PAPER_PARAMETERS), help="comma-separated dotted names of the "
+                                                        "uncertain parameters (the paper's six)")
+    c.add_devices(p, "plants")
+    c.add_out(p, "WARN.npz", "DIR")
+    c.add_solver(p, 1e-6, 1e-8)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    params, scenario, wrt = c.load_params(args), c.scenario(args), c.names(args.wrt)
+    if scenario.path is None:
+        raise c.UsageError(f"warn needs a closed-loop scenario (a road or a route), got "
+                           f"{args.scenario}")
+    c.at_least(1, plants=args.plants, samples=args.samples)
+    if not 0 < args.eps < 1:
+        raise c.UsageError(f"--eps must lie in (0, 1) (a fraction), got {args.eps}")
+    indicators = (ROLLOVER + (() if scenario.name == "increasing-curve" else LANE_DEPARTURE)
+                  if args.indicators == "auto" else c.names(args.indicators))
+    adaptation = SpeedAdaptation(limits=Limits.from_degrees(args.roll_limit, args.ltr_limit),
+                                 indicators=indicators, interval=args.interval,
+                                 horizon=args.horizon)
+    print(f"{scenario.name}: {args.plants} true plants and {args.samples} disturbance models "
+          f"from U(mu -+ {100 * args.eps:g} % mu) over {', '.join(wrt)}; decisions every "
+          f"{args.interval:g} s over {args.horizon:g} s; indicators {', '.join(indicators)}; "
+          f"on {jax.device_count()} device(s)")
+    t0 = time.perf_counter()
+    ev = evaluate(TractorSemitrailer(), scenario, Uniform.relative(params, wrt, args.eps),
+                  plants=args.plants, samples=args.samples, seed=args.seed,
+                  adaptation=adaptation, solve=c.solve(args))
+    s = {**ev.summary(), "timings_s": {"evaluation": round(time.perf_counter() - t0, 3)}}
+    width = max(len(name) for name in s["table"])
+    print(f"\n{'':{width}}  {'without':>10}  {'with':>10}")
+    for name, row in s["table"].items():
+        print(f"{name:{width}}  {row['without']:10.3f}  {row['with']:10.3f}")
+    print("\nchecks: " + "; ".join(f"{k}: {'pass' if v else 'FAIL'}"
+                                   for k, v in s["checks"].items()))
+    if s["first_warning"]:
+        w = s["first_warning"]
+        print(f"nominal plant: first {w['level']} at {w['t_s']:g} s: {w['message']}")
+    print(f"timings [s]: {s['timings_s']}")
+    arrays = ev.arrays(scenario.route_end)
+    if args.out:
+        c.write_npz(args.out, arrays, _metadata(args, params, scenario, wrt, adaptation, s),
+                    WARN)
+    if args.plot:
+        from ..plotting import warn_figures
+
+        c.write_figures(args.plot, warn_figures(arrays, scenario.name, eps=args.eps,
+                                                plants=args.plants,
+                                                roll_limit_deg=args.roll_limit))
+    return 0
+
+
+def _metadata(args, params, scenario, wrt, adaptation, summary) -> dict:
+    return c.run_metadata(
+        args, params, scenario, eps=args.eps, wrt=list(wrt), plants=args.plants,
+        samples=args.samples, seed=args.seed, roll_limit_deg=args.roll_limit,
+        roll_limit_rad=math.radians(args.roll_limit), ltr_limit=args.ltr_limit,
+        indicators=list(adaptation.indicators), interval_s=args.interval,
+        horizon_s=args.horizon, duration_s=scenario.duration, route_end_m=scenario.route_end,
+        law=adaptation.LAW, adaptation=adaptation.settings(),
+        distribution="independent U(mu - eps |mu|, mu + eps |mu|) per wrt parameter; plants "
+                     "and models are separate draws of the seed",
+        levels=[lv.name for lv in Level], table=summary["table"], checks=summary["checks"],
+        timings_s=summary["timings_s"], **c.devices_metadata())

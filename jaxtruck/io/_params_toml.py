@@ -1,0 +1,143 @@
+"""Parameter files (TOML): every value with its unit, source and meaning; read back validated.
+
+Parameter file layout (every value in SI units; `jaxtruck params` prints the nominal set):
+
+    g = 9.81            # top-level scalars: g, rho, h_H, c1, c2, mu
+    [tractor]           # Unit fields: m, x_G, h, Ixx, Iyy, Izz, Ixz, cdA, x_a, h_a,
+                        # x_front, x_rear, width
+    [trailer]
+    [fifth_wheel]       # k5, c5
+    [[axles]]           # one table per axle group, in order: name, unit ("tractor" or
+                        # "trailer"), steered, driven, then x, b, w, k, c, k_arb, C_alpha,
+                        # C_kappa, sigma
+
+Scalars and unit fields left out take their nominal value; if `[[axles]]` is given, every group is
+given in full (it defines the layout). Unknown keys are errors.
+"""
+
+import dataclasses
+import os
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ..model import UNIT_NAMES, AxleGroups, ParameterError, TruckParams, source_of
+from ..model._fields import numeric_fields
+from ._files import atomic_write
+
+
+def _fmt(v: float) -> str:
+    """A float as a TOML number with 12 significant digits (round-trips any float32 value and
+    every hand-written float64 value)."""
+    text = f"{v:.12g}"
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
+_AXLE_STRUCT = ("name", "unit", "steered", "driven")
+
+
+def params_to_toml(params: TruckParams) -> str:
+    """The parameter set as TOML text, with unit, source and meaning of every value."""
+    p = params
+
+    def line(f, v, name):
+        return (f"{f.name} = {_fmt(float(v))}  # [{f.metadata['unit']}] {f.metadata['doc']}"
+                f" ({source_of(name)})")
+
+    out = ["# jaxtruck parameter set, SI units. Source of the nominal values: S the paper's",
+           "# Table II, C chosen (model.md 3.3).", ""]
+    out += [line(f, getattr(p, f.name), f.name) for f in numeric_fields(p)]
+    for section in ("tractor", "trailer", "fifth_wheel"):
+        mod = getattr(p, section)
+        out += ["", f"[{section}]"] + [line(f, getattr(mod, f.name), f"{section}.{f.name}")
+                                       for f in numeric_fields(mod)]
+    a = p.axles
+    for i, name in enumerate(a.names):
+        out += ["", "[[axles]]", f'name = "{name}"', f'unit = "{UNIT_NAMES[a.unit[i]]}"',
+                f"steered = {str(a.steered[i]).lower()}", f"driven = {str(a.driven[i]).lower()}"]
+        out += [line(f, np.asarray(getattr(a, f.name))[i], f"axles.{name}.{f.name}")
+                for f in numeric_fields(a)]
+    return "\n".join(out) + "\n"
+
+
+def params_from_toml(text: str, *, source: str = "<string>") -> TruckParams:
+    """Parse a parameter file (see the module docstring) and validate it."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParameterError(f"{source}: not valid TOML: {e}") from None
+    p = TruckParams.nominal()
+    known_top = {f.name for f in numeric_fields(p)} | {"tractor", "trailer", "fifth_wheel",
+                                                        "axles"}
+    for key in data:
+        if key not in known_top:
+            raise ParameterError(f"{source}: unknown key {key!r}")
+    for f in numeric_fields(p):
+        if f.name in data:
+            p = p.set(f.name, _number(data[f.name], f.name, f.metadata["unit"], source))
+    for section in ("tractor", "trailer", "fifth_wheel"):
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ParameterError(f"{source}: [{section}] must be a table")
+        fields = {f.name: f for f in numeric_fields(getattr(p, section))}
+        for key, value in table.items():
+            if key not in fields:
+                raise ParameterError(f"{source}: unknown key {section}.{key}")
+            p = p.set(f"{section}.{key}", _number(value, f"{section}.{key}",
+                                                  fields[key].metadata["unit"], source))
+    if "axles" in data:
+        p = dataclasses.replace(p, axles=_axles_from_tables(data["axles"], source))
+    return p.validate()
+
+
+def _number(v, name, unit, source):
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ParameterError(f"{source}: {name} must be a number [{unit}], got {v!r}")
+    return float(v)
+
+
+def _axles_from_tables(tables, source) -> AxleGroups:
+    if not isinstance(tables, list) or not tables:
+        raise ParameterError(f"{source}: [[axles]] must be a non-empty array of tables")
+    fields = {f.name: f for f in numeric_fields(TruckParams.nominal().axles)}
+    cols = {k: [] for k in (*_AXLE_STRUCT, *fields)}
+    for i, t in enumerate(tables):
+        where = f"{source}: axle group {i + 1} ({t.get('name', '?')})"
+        for key in t:
+            if key not in cols:
+                raise ParameterError(f"{where}: unknown key {key!r}")
+        missing = [k for k in cols if k not in t]
+        if missing:
+            raise ParameterError(f"{where}: missing {', '.join(missing)}")
+        if t["unit"] not in UNIT_NAMES:
+            raise ParameterError(f"{where}: unit must be 'tractor' or 'trailer', got {t['unit']!r}")
+        for key in ("steered", "driven"):
+            if not isinstance(t[key], bool):
+                raise ParameterError(f"{where}: {key} must be true or false")
+        cols["name"].append(str(t["name"]))
+        cols["unit"].append(UNIT_NAMES.index(t["unit"]))
+        cols["steered"].append(t["steered"])
+        cols["driven"].append(t["driven"])
+        for key, f in fields.items():
+            cols[key].append(_number(t[key], f"axles.{t['name']}.{key}", f.metadata["unit"],
+                                     source))
+    return AxleGroups(names=tuple(cols.pop("name")), unit=tuple(cols.pop("unit")),
+                      steered=tuple(cols.pop("steered")), driven=tuple(cols.pop("driven")),
+                      **{k: np.asarray(v) for k, v in cols.items()})
+
+
+def load_params(path: str | os.PathLike) -> TruckParams:
+    """Read and validate a TOML parameter file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ParameterError(f"cannot read parameter file {path}: {e.strerror}") from None
+    return params_from_toml(text, source=str(path))
+
+
+def save_params(params: TruckParams, path: str | os.PathLike) -> Path:
+    """Write the parameter set as TOML (atomically)."""
+    text = params_to_toml(params).encode()
+    return atomic_write(path, lambda fh: fh.write(text))

@@ -1,0 +1,60 @@
+"""The vehicle: parameters, the named state, tyres, force elements, the 8-DOF tractor-semitrailer
+and the learned residuals of a hybrid model.
+
+Nothing here knows about controllers, scenarios or studies: the model is a vector field
+`x' = f(x, u, params)` (`TractorSemitrailer.vector_field`, `rhs`) and its outputs.
+"""
+
+from ._fields import (
+    PAPER_PARAMETERS as PAPER_PARAMETERS,
+    ROLL_LIMIT_DEG as ROLL_LIMIT_DEG,
+    TRACTOR as TRACTOR,
+    TRAILER as TRAILER,
+    UNIT_NAMES as UNIT_NAMES,
+    ParameterError as ParameterError,
+    source_of as source_of,
+)
+from ._params import (
+    AxleGroups as AxleGroups,
+    FifthWheel as FifthWheel,
+    TruckParams as TruckParams,
+    Unit as Unit,
+)
+from ._residual import (
+    FEATURE_SCALE as FEATURE_SCALE,
+    ResidualForces as ResidualForces,
+    SaturationResidual as SaturationResidual,
+    TyreResidual as TyreResidual,
+    features as features,
+)
+from ._state import (
+    BASE_STATE_NAMES as BASE_STATE_NAMES,
+    BASE_STATE_UNITS as BASE_STATE_UNITS,
+    I_VX as I_VX,
+    I_VY as I_VY,
+    INPUT_NAMES as INPUT_NAMES,
+    INPUT_UNITS as INPUT_UNITS,
+    N_BASE as N_BASE,
+    SL_ALPHA as SL_ALPHA,
+    SL_ANGLES as SL_ANGLES,
+    SL_POS as SL_POS,
+    SL_RATES as SL_RATES,
+    STATE_NAMES as STATE_NAMES,
+    TruckInput as TruckInput,
+    TruckState as TruckState,
+    state_names as state_names,
+    state_units as state_units,
+    straight_running as straight_running,
+)
+from ._tyres import (
+    AbstractTyreModel as AbstractTyreModel,
+    LinearTyre as LinearTyre,
+    wheel_velocity as wheel_velocity,
+)
+from ._vehicle import (
+    OUTPUT_UNITS as OUTPUT_UNITS,
+    Outputs as Outputs,
+    TractorSemitrailer as TractorSemitrailer,
+    output_names as output_names,
+    rhs as rhs,
+)

@@ -1,0 +1,287 @@
+"""Ensembles: `simulate` over a batch of parameter sets (and initial states).
+
+- `rollout(model, scenario, params, ...)`: one `simulate` per sample, vmapped, `throw=False`,
+  with a per-sample `status` (0 = ok; `STATUS` says what the others mean). A failed sample's
+  arrays are NaN and never change the others: a sample whose parameters are out of range
+  (`TruckParams.is_valid`) runs as a copy of the first valid sample (no extra cost) and is
+  masked, and a solver failure (maximum steps, non-finite state) stays in its own lane of the
+  batch. Large batches run in chunks of `chunk_size`
+  (the last padded, so one compiled shape serves all), with an optional progress bar.
+- Sharding: when more than one device is visible (several GPUs, or a CPU started with
+  `XLA_FLAGS=--xla_force_host_platform_device_count=2`, or several hosts after
+  `jax.distributed.initialize()`), every chunk's sample axis is split over all devices with
+  `jax.shard_map`; each device runs its own adaptive solves, with no communication until the
+  results are gathered. Nothing changes for the caller; `devices=` picks or limits them.
+
+The paper's re-initialised horizon predictions, built on `rollout`, are in `_protocol`.
+"""
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import diffrax as dfx
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from .._errors import InputError
+from ..model import TractorSemitrailer, TruckParams
+from ..sim import AbstractController, Scenario, SolveConfig, Trajectory, check_fixed_steps, simulate
+from ..sim._config import solve_config
+
+
+STATUS = ("ok",
+          "parameters out of range (non-finite, or violating TruckParams.validate's rules)",
+          "solver: the maximum number of steps was reached",
+          "solver failed (step size too small or another diffrax error)",
+          "non-finite state")
+"""What each `status` code means."""
+
+AXIS = "samples"  # the mesh axis the sample dimension is sharded over
+
+
+class Ensemble(eqx.Module):
+    """The result of `rollout`: `trajectory` (a `Trajectory`, or what `summary` returned, with a
+    leading sample axis; NaN for failed samples) and `status` `(N,)` (codes of `STATUS`)."""
+
+    trajectory: object
+    status: jax.Array
+
+    @property
+    def success(self) -> jax.Array:
+        return self.status == 0
+
+    def failures(self) -> dict[int, str]:
+        """{sample index: why it failed} for every failed sample."""
+        s = np.asarray(self.status)
+        return {int(i): STATUS[int(s[i])] for i in np.flatnonzero(s)}
+
+
+def status_code(traj: Trajectory, valid=True) -> jax.Array:
+    """The `STATUS` code of one solve (`valid`: whether its parameters were in range)."""
+    valid = jnp.asarray(valid, bool)  # (~True is -2 for a Python bool)
+    finite = jnp.all(jnp.isfinite(traj.x))
+    return jnp.select(
+        [~valid, traj.result == dfx.RESULTS.max_steps_reached,
+         traj.result != dfx.RESULTS.successful, ~finite],
+        [1, 2, 3, 4], 0)
+
+
+def _mask(tree, failed):
+    def nan_if_failed(a):
+        if isinstance(a, jax.Array) and jnp.issubdtype(a.dtype, jnp.floating):
+            return jnp.where(failed, jnp.nan, a)
+        return a
+    return jax.tree.map(nan_if_failed, tree)
+
+
+class _Packing(NamedTuple):
+    """How `_pack` laid a batch pytree out: its treedef, the dtypes of the packed arrays, and
+    per leaf (dtype, first column, shape without the sample axis). Static (hashable)."""
+
+    treedef: object
+    dtypes: tuple
+    leaves: tuple
+
+
+def _pack(tree) -> tuple[tuple[np.ndarray, ...], _Packing]:
+    """Host pytree whose leaves share a leading sample axis N -> one `(N, K)` array per dtype
+    and its `_Packing`. A chunk then crosses to the devices as a few arrays instead of one per
+    parameter (43 for `TruckParams`): each transfer and each argument of a jitted call costs
+    tens of microseconds on the host, about 2 ms per chunk in all, 10 % of the paper's window
+    (`benchmarks/README.md`)."""
+    leaves, treedef = jax.tree.flatten(tree)
+    n = np.shape(leaves[0])[0]
+    groups, where = {}, []
+    for a in leaves:
+        a = np.asarray(a)
+        cols = groups.setdefault(a.dtype.str, [])
+        where.append((a.dtype.str, sum(c.shape[1] for c in cols), a.shape[1:]))
+        cols.append(a.reshape(n, -1))
+    dtypes = tuple(sorted(groups))
+    arrays = tuple(np.concatenate(groups[d], 1) for d in dtypes)
+    return arrays, _Packing(treedef, dtypes, tuple(where))
+
+
+def _unpack(arrays, packing: _Packing):
+    """The pytree of `_pack`, from its arrays (traced; any leading axes, e.g. none per sample
+    under `vmap`)."""
+    by = dict(zip(packing.dtypes, arrays))
+    leaves = []
+    for d, start, shape in packing.leaves:
+        a = by[d]
+        size = int(np.prod(shape, dtype=int))
+        leaves.append(a[..., start:start + size].reshape(a.shape[:-1] + shape))
+    return jax.tree.unflatten(packing.treedef, leaves)
+
+
+@eqx.filter_jit
+def _batch(mesh, model, scenario, controller, packing, packed, valid, x0, ts, solve, outputs,
+           summary):
+    """The jitted, optionally sharded, vmapped `simulate` of one chunk (parameters packed by
+    `_pack`)."""
+    dyn, static = eqx.partition((model, scenario, controller), eqx.is_array)
+
+    def local(dyn, packed, valid, x0, ts):
+        model, scenario, controller = eqx.combine(dyn, static)
+
+        def one(packed, ok, x0, ts):
+            p = _unpack(packed, packing)
+            traj = simulate(model, scenario, p, solve=solve, x0=x0, ts=ts,
+                            controller=controller, throw=False, validate=False,
+                            outputs=outputs)
+            status = status_code(traj, ok)
+            out = traj if summary is None else summary(traj, p)
+            return _mask(out, status != 0), status
+
+        return jax.vmap(one)(packed, valid, x0, ts)
+
+    if mesh is None:
+        return local(dyn, packed, valid, x0, ts)
+    spec = PartitionSpec(AXIS)
+    # check_vma=False: the solver's while loops hold per-device values that shard_map's
+    # replication check cannot follow; every output is per-sample (sharded) anyway
+    return jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), spec, spec, spec, spec),
+                         out_specs=spec, check_vma=False)(dyn, packed, valid, x0, ts)
+
+
+@eqx.filter_jit
+def _prepare(scenario, packing, packed, x0):
+    """One call for what precedes the solves: each sample's validity, out-of-range samples
+    replaced by the first valid one (so they never run as NaN parameters that would hold the
+    batch to max_steps; they are masked after), and the initial states when `x0` is None."""
+    valid = jax.vmap(lambda a: _unpack(a, packing).is_valid())(packed)
+    first = jnp.argmax(valid)
+    packed = tuple(jnp.where(valid[:, None], a, a[first]) for a in packed)
+    if x0 is None:
+        x0 = jax.vmap(lambda a: scenario.initial_state(_unpack(a, packing)))(packed)
+    return valid, packed, x0
+
+
+@eqx.filter_jit
+def parameter_sets(params: TruckParams, names: Sequence[str], values: jax.Array) -> TruckParams:
+    """`params` with `names` set to each row of `values` `(N, P)`: a batch for `rollout`."""
+    return jax.vmap(params.with_values, in_axes=(None, 0))(tuple(names), values)
+
+
+def device_mesh(devices=None) -> Mesh | None:
+    """A one-axis mesh (axis `AXIS`) over `devices` (default all visible), or None for one."""
+    devices = jax.devices() if devices is None else list(devices)
+    return Mesh(np.array(devices), (AXIS,)) if len(devices) > 1 else None
+
+
+def put_sharded(tree, mesh: Mesh | None):
+    """Host arrays -> global arrays sharded over the sample axis (works on several hosts, each
+    holding the same host arrays)."""
+    if mesh is None:
+        return tree
+    sharding = NamedSharding(mesh, PartitionSpec(AXIS))
+    if jax.process_count() == 1:  # one batched transfer
+        return jax.device_put(jax.tree.map(np.asarray, tree), sharding)
+
+    def put(a):
+        a = np.asarray(a)
+        return jax.make_array_from_callback(a.shape, sharding, lambda idx: a[idx])
+    return jax.tree.map(put, tree)
+
+
+def to_host(tree):
+    """Device arrays -> host arrays (gathered from every process on several hosts)."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+        return multihost_utils.process_allgather(tree, tiled=True)
+    return jax.device_get(tree)
+
+
+class _Progress:
+    def __init__(self, total, enabled, stream=sys.stderr):
+        self.total, self.enabled, self.stream, self.t0 = total, enabled, stream, time.perf_counter()
+
+    def __call__(self, done):
+        if not self.enabled:
+            return
+        rate = done / max(time.perf_counter() - self.t0, 1e-9)
+        bar = "#" * int(30 * done / self.total)
+        self.stream.write(f"\r[{bar:<30}] {done}/{self.total} samples, {rate:,.0f}/s")
+        if done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
+            x0: jax.Array | None = None, ts: jax.Array | None = None,
+            controller: AbstractController | None = None,
+            summary: Callable[[Trajectory, TruckParams], object] | None = None,
+            chunk_size: int = 512, progress: bool = False, devices: Sequence | None = None,
+            outputs: bool = False, solve: SolveConfig | None = None,
+            **legacy) -> Ensemble:
+    """`simulate(model, scenario, p)` for every sample p of the batch `params`.
+
+    **Arguments:**
+    - `params`: a `TruckParams` whose every leaf has a leading sample axis of size N (e.g.
+      `Uniform.relative(...).sample(key, N)`).
+    - `x0`: initial states `(N, n)`, or `(n,)` for all; default each sample's
+      `scenario.initial_state(p)`.
+    - `ts`: save times `(N, T)` or `(T,)` [s]; default the scenario's.
+    - `controller`: replaces the scenario's driver (e.g. an `InputReplay`).
+    - `summary`: `summary(trajectory, p)` -> pytree, applied per sample on the device; only
+      that is kept (peak values of a large ensemble instead of every trajectory). Pass a
+      module-level function: a new lambda on every call compiles anew.
+    - `chunk_size`: samples per compiled batch (rounded up to a multiple of the devices); 512
+      ran fastest on the 2-core machine (2 560 samples/s against 1 280 with 4096: a larger
+      batch falls out of cache).
+    - `progress`: print a progress bar to stderr.
+    - `devices`: the devices to shard over; default all visible (`jax.devices()`).
+    - `outputs`: keep the model outputs (default False here: states only).
+    - `solve`: the `SolveConfig` of every solve (e.g. `SolveConfig(solver=RK4(), dt0=0.05,
+      fixed_steps=100)` for fixed steps in a scan).
+
+    **Returns:** an `Ensemble` (host arrays).
+    """
+    solve = solve_config(solve, "rollout", legacy)
+    leaves = jax.tree.leaves(params)
+    n = int(leaves[0].shape[0]) if leaves and jnp.ndim(leaves[0]) else 0
+    if n == 0 or any(jnp.ndim(a) == 0 or a.shape[0] != n for a in leaves):
+        raise InputError("rollout: every leaf of params needs the same leading sample axis "
+                         "of size >= 1 (use a distribution's sample(key, n), or jax.vmap a "
+                         "parameter function)")
+    if chunk_size < 1:
+        raise InputError(f"rollout: chunk_size must be >= 1, got {chunk_size}")
+    # out-of-range samples run as the first valid one (so never as NaN parameters that would
+    # hold the batch to max_steps), and are masked after
+    packed, packing = _pack(jax.device_get(params))
+    valid, packed, x0 = jax.device_get(_prepare(scenario, packing, packed, x0))
+    if not valid.any():  # nothing to run
+        raise InputError("rollout: every sample's parameters are out of range (non-finite, or "
+                         "violating TruckParams.validate's rules); TruckParams.validate() on one "
+                         "of them names the parameter")
+    x0 = np.broadcast_to(np.asarray(x0), (n,) + np.shape(x0)[-1:])
+    ts = scenario.save_times() if ts is None else ts
+    ts = np.broadcast_to(np.asarray(ts, x0.dtype), (n,) + np.shape(ts)[-1:])
+    if solve.fixed_steps is not None:  # (inside the batch ts are traced: checked here)
+        check_fixed_steps(ts, solve.dt0, solve.fixed_steps)
+
+    mesh = device_mesh(devices)
+    n_dev = 1 if mesh is None else mesh.size
+    chunk = -(-min(chunk_size, n) // n_dev) * n_dev
+    batch = (packed, valid, x0, ts)
+    bar = _Progress(n, progress)
+    parts = []
+    for start in range(0, n, chunk):
+        if start == 0 and chunk == n:  # one chunk, no padding: no copy
+            piece = batch
+        else:
+            idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad with the last
+            piece = jax.tree.map(lambda a: np.asarray(a)[idx], batch)
+        out = to_host(_batch(mesh, model, scenario, controller, packing,
+                             *put_sharded(piece, mesh), solve, outputs,
+                             summary))
+        parts.append(jax.tree.map(lambda a: a[:min(chunk, n - start)], out))
+        bar(min(start + chunk, n))
+    traj, status = (parts[0] if len(parts) == 1 else
+                    jax.tree.map(lambda *a: np.concatenate(a), *parts))
+    return Ensemble(trajectory=traj, status=status)
