@@ -28,7 +28,7 @@ from . import (
     uncertainty as uncertainty,
 )
 from ._errors import InputError as InputError
-from ._host import configure_host as configure_host
+from ._host import configure_host as configure_host, host_flags as host_flags
 from ._versions import VERSION
 from .io import (
     load_params as load_params,

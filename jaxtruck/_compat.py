@@ -18,9 +18,11 @@ MOVED = {  # old module: (where to import from now, modules that hold its names)
     "params": ("jaxtruck.model", ("jaxtruck.model", "jaxtruck.model._params",
                                   "jaxtruck.model._fields", "jaxtruck.model._validation")),
     "state": ("jaxtruck.model", ("jaxtruck.model._state",)),
-    "kinematics": ("jaxtruck.model", ("jaxtruck.model._kinematics",)),
+    "kinematics": ("jaxtruck.model (the kinematics functions are internal now, in "
+                   "jaxtruck.model._kinematics)", ("jaxtruck.model._kinematics",)),
     "tyres": ("jaxtruck.model", ("jaxtruck.model._tyres",)),
-    "forces": ("jaxtruck.model", ("jaxtruck.model._forces",)),
+    "forces": ("jaxtruck.model (the force elements are internal now, in "
+               "jaxtruck.model._forces)", ("jaxtruck.model._forces",)),
     "residual": ("jaxtruck.model", ("jaxtruck.model._residual",)),
     "paths": ("jaxtruck.sim", ("jaxtruck.sim._paths",)),
     "controllers": ("jaxtruck.sim", ("jaxtruck.sim._controllers", "jaxtruck.sim._signals")),

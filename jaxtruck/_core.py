@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 
 
 def as_float(x) -> jax.Array:
@@ -13,7 +14,7 @@ def as_float(x) -> jax.Array:
 def is_concrete(x) -> bool:
     """Whether `x` holds values that can be read on the host (not a tracer inside `jit`,
     `vmap` or `grad`)."""
-    return not isinstance(x, jax.core.Tracer)
+    return not isinstance(x, Tracer)
 
 
 def to_float(x) -> float:

@@ -49,7 +49,9 @@ def _jaxlib_knows(flag: str) -> bool:
 
 def cores() -> int:
     """The CPU cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def host_flags(devices: int | None = None, *, ynn_dots: bool = False,

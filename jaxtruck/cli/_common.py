@@ -53,6 +53,12 @@ def add_devices(p, what: str):
                         f"starts, unless XLA_FLAGS already sets it)")
 
 
+def add_sampling(p, samples: str):
+    """--samples (what each sample is) and --seed."""
+    p.add_argument("--samples", type=int, default=100, help=samples)
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed, same arrays)")
+
+
 def add_out(p, out: str, plot: str | None = None):
     p.add_argument("--out", metavar=out, help="write the arrays by name")
     if plot:

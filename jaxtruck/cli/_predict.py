@@ -29,8 +29,7 @@ def register(sub):
     a = p.add_argument
     a("--eps", default="0.05,0.10,0.15", help="relative half-widths of the uniform "
                                               "distributions (fractions)")
-    a("--samples", type=int, default=100, help="sampled models per eps")
-    a("--seed", type=int, default=0, help="random seed (same seed, same arrays)")
+    c.add_sampling(p, "sampled models per eps")
     a("--reinit", type=float, default=1.0, help="time between restarts [s]")
     a("--horizon", type=float, default=5.0, help="prediction horizon [s]")
     a("--dt", type=float, default=0.05, help="save step of the predictions [s]")

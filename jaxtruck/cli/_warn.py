@@ -28,8 +28,7 @@ def register(sub):
     a("--eps", type=float, default=0.15, help="relative half-width of the uniform "
                                               "distribution (a fraction)")
     a("--plants", type=int, default=50, help="true plants (unknown to the supervisor)")
-    a("--samples", type=int, default=100, help="the supervisor's sampled models")
-    a("--seed", type=int, default=0, help="random seed (same seed, same arrays)")
+    c.add_sampling(p, "the supervisor's sampled models")
     a("--roll-limit", type=float, default=4.0, help="roll limit [deg]")
     a("--ltr-limit", type=float, default=0.8, help="load-transfer ratio limit [-]")
     a("--indicators", default="auto", help="comma-separated indicators that act, of roll_t, "

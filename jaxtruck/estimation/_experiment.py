@@ -4,11 +4,11 @@ error, the recorded inputs replayed), the signals' scales, and MATLAB `compare`'
 from collections.abc import Sequence
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
+from .._types import AnyArray, ArrayLike, Bool, Float, FloatLike
 from ..model import TractorSemitrailer, TruckParams, output_names, straight_running
 from ..sim import (
     InputReplay,
@@ -28,11 +28,11 @@ class Experiment(eqx.Module):
     `y` `(T, m)` the measured signals `measured` (SI units, 0 where masked), `mask` `(T, m)`,
     `v0` [m/s] the initial speed."""
 
-    t: jax.Array
-    u: jax.Array
-    y: jax.Array
-    mask: jax.Array
-    v0: jax.Array
+    t: Float[AnyArray, " time"]
+    u: Float[AnyArray, "time 3"]
+    y: Float[AnyArray, "time signals"]
+    mask: Bool[AnyArray, "time signals"]
+    v0: Float[AnyArray, ""]
     measured: tuple[str, ...] = eqx.field(static=True)
     speed_controlled: bool = eqx.field(static=True)
     name: str = eqx.field(static=True, default="run")
@@ -80,7 +80,7 @@ def _driver(exp: Experiment):
     return InputReplay(exp.t, exp.u)
 
 
-def initial_state(params: TruckParams, exp: Experiment) -> jax.Array:
+def initial_state(params: TruckParams, exp: Experiment) -> Float[AnyArray, " y"]:
     """y(t0) `(n_x + n_z,)`: straight running at the run's initial speed, and the driver's
     initial state (the shooting node of a run's first segment)."""
     x0 = straight_running(params, exp.v0)
@@ -106,7 +106,7 @@ def _simulate_from(model, params, exp: Experiment, ts, y0, solve: SolveConfig):
 
 
 def predict(model: TractorSemitrailer, params: TruckParams, exp: Experiment, *,
-            solve: SolveConfig | None = None, **legacy) -> jax.Array:
+            solve: SolveConfig | None = None, **legacy) -> Float[AnyArray, "time signals"]:
     """`(T, m)` the predicted signals `exp.measured` of one run, simulated from its start
     (output error; traceable). `solve`: a `SolveConfig`."""
     solve = solve_config(solve, "predict", legacy)
@@ -130,7 +130,7 @@ def signal_scales(experiments: Sequence[Experiment]) -> dict[str, float]:
     return out
 
 
-def fit_percent(y, yhat, mask) -> np.ndarray:
+def fit_percent(y: FloatLike, yhat: FloatLike, mask: ArrayLike) -> Float[np.ndarray, " signals"]:
     """`(m,)` MATLAB `compare`'s fit: 100 (1 - ||y - yhat|| / ||y - mean y||) per signal over
     the unmasked samples of `y`, `yhat` `(T, m)`."""
     y, yhat, mask = (np.asarray(a) for a in (y, yhat, mask))

@@ -13,6 +13,7 @@ import numpy as np
 import optax
 import optimistix as optx
 
+from .._core import to_float
 from .._errors import InputError
 from ..model import TractorSemitrailer, TruckParams, straight_running
 from ..sim import Scenario, SolveConfig, simulate
@@ -165,6 +166,7 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     if method == "lm":
         w, n_steps, result = _least_squares(problem, w0, solve, float(step_rtol),
                                             float(step_atol), int(steps))
+        w = jnp.asarray(w)
         n_steps, success = int(n_steps), bool(result == optx.RESULTS.successful)
     else:
         w, n_steps = _optax_fit(problem, w0, method, learning_rate, steps, history, progress,
@@ -257,16 +259,17 @@ def _problem(model, params, experiments, free, loss, segment, defect_weight, lea
     return problem, w0
 
 
-def _optax_fit(problem, w0, method, learning_rate, steps, history, progress, solve):
+def _optax_fit(problem, w0, method, learning_rate, steps, history, progress, solve
+               ) -> tuple[jax.Array, int]:
     """L-BFGS or Adam steps from w0 (the loss of each appended to `history`): (w, steps)."""
     opt = _optimiser(method, float(learning_rate))
     w, state = w0, opt.init(w0)
     n_steps = 0
     for n_steps in range(1, steps + 1):
         w, state, value = _optax_step(problem, opt, method == "lbfgs", w, state, solve)
-        history.append(float(value))
+        history.append(to_float(value))
         if progress is not None:
             progress(n_steps, history[-1])
         if len(history) > 2 and abs(history[-2] - history[-1]) <= 1e-14 * history[0]:
             break
-    return w, n_steps
+    return jnp.asarray(w), n_steps

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
-from ..model import ParameterError, TractorSemitrailer, TruckParams
+from ..model import TractorSemitrailer, TruckParams
 from ..sim import SolveConfig
 from ._experiment import Experiment, _simulate_from, initial_state
 
@@ -27,14 +27,8 @@ class Transform(eqx.Module):
 
     @classmethod
     def around(cls, params: TruckParams, names: Sequence[str]) -> "Transform":
-        names = tuple(names)
-        if not names:
-            raise ParameterError("fit: no free parameters")
-        if len(set(names)) != len(names):
-            raise ParameterError(f"fit: a free parameter is named twice: {names}")
-        for n in names:
-            params.get(n)  # raises ParameterError naming an unknown name
-        start = params.values(names)
+        names = params.checked_names(names, "fit: free")
+        start = jnp.asarray(params.values(names))
         log = tuple(params.rule_of(n) == "positive" for n in names)
         return cls(names, start, log)
 
@@ -104,7 +98,7 @@ class Segments(eqx.Module):
         else:
             node_init = jnp.zeros((1, 0), dtype)
             state_scale = jnp.zeros((0,), dtype)
-        return cls(exp=exp, ts=jnp.asarray(t[idx], dtype), y=exp.y[idx],
+        return cls(exp=exp, ts=jnp.asarray(t[idx], dtype), y=jnp.asarray(exp.y[idx]),
                    mask=jnp.asarray(mask), node_init=node_init, state_scale=state_scale, n=n)
 
     @property
@@ -191,6 +185,7 @@ class Problem(eqx.Module):
         scale, times `defect_weight`), and last the ridge rows sqrt(`weight_decay`) times the
         learned weights (when both are non-zero). NaN predictions of a failed solve become
         large residuals, never NaN."""
+        solve = SolveConfig() if solve is None else solve
         g = w[:self.k + self.n_learn]
         parts = []
         for run, s, zeta in zip(self.runs, self.scales, self._zetas(w)):

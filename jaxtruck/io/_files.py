@@ -39,7 +39,10 @@ def save_npz(path: str | os.PathLike, columns: dict[str, np.ndarray], metadata: 
     if "metadata" in arrays:
         raise ValueError("'metadata' is reserved for the JSON metadata entry")
     arrays["metadata"] = np.asarray(json.dumps(metadata, indent=1, sort_keys=True))
-    return atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
+    def write(fh):  # (the arrays' names, which the type checker reads as savez's options)
+        np.savez_compressed(fh, **arrays)  # pyright: ignore[reportArgumentType]
+
+    return atomic_write(path, write)
 
 
 def save_json(path: str | os.PathLike, obj) -> Path:

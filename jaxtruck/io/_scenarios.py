@@ -42,7 +42,7 @@ def load_route(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
                 raise ScenarioError(f"{path}: x and y must be in metres [m], got {line!r}")
             continue
         if len(fields) != 2:
-            raise ScenarioError(f"{path}: line {k} has {len(fields)} fields; a route has two "
+            raise ScenarioError(f"{path}: line {k} has {len(fields)} value(s); a route has two "
                                 f"columns, x [m] and y [m]")
         try:
             rows.append((float(fields[0]), float(fields[1])))

@@ -18,13 +18,15 @@ import dataclasses
 import re
 import weakref
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._core import as_float
+from .._core import as_float, is_concrete
+from .._types import AnyArray, Bool, Float, FloatLike
 from . import _validation
 from ._fields import (
     TRACTOR,
@@ -37,6 +39,12 @@ from ._fields import (
 )
 
 
+if TYPE_CHECKING:  # a field takes any number or sequence; its converter makes the array
+    Scalar = PerGroup = Any
+else:
+    Scalar = Float[AnyArray, "*batch"]  # one value (a leading sample axis in a batch of sets)
+    PerGroup = Float[AnyArray, "*batch groups"]  # one value per axle group
+
 # parameter sets already validated (by id; weak, so they are not kept alive by this cache)
 _VALIDATED: "weakref.WeakValueDictionary[int, TruckParams]" = weakref.WeakValueDictionary()
 
@@ -47,27 +55,27 @@ class Unit(eqx.Module):
     Positions are measured from the hitch H along the unit's x axis, positive forward.
     """
 
-    m: jax.Array = _p("kg", "mass (all sprung)", "positive")
-    x_G: jax.Array = _p("m", "CoG position ahead of the hitch (negative: behind)")
-    h: jax.Array = _p("m", "CoG height above ground", "positive")
-    Ixx: jax.Array = _p("kg m^2", "roll inertia about the CoG, sprung axes", "positive")
-    Iyy: jax.Array = _p("kg m^2", "pitch inertia about the CoG, sprung axes", "positive")
-    Izz: jax.Array = _p("kg m^2", "yaw inertia about the CoG, sprung axes", "positive")
-    Ixz: jax.Array = _p("kg m^2", "product of inertia about the CoG, sprung axes")
-    cdA: jax.Array = _p("m^2", "aerodynamic drag area c_D A_f", "nonneg")
-    x_a: jax.Array = _p("m", "drag point position ahead of the hitch")
-    h_a: jax.Array = _p("m", "drag point height above ground")
-    x_front: jax.Array = _p("m", "front of the body outline ahead of the hitch (plots, lanes)")
-    x_rear: jax.Array = _p("m", "rear of the body outline ahead of the hitch (negative)")
-    width: jax.Array = _p("m", "width of the body outline", "positive")
+    m: Scalar = _p("kg", "mass (all sprung)", "positive")
+    x_G: Scalar = _p("m", "CoG position ahead of the hitch (negative: behind)")
+    h: Scalar = _p("m", "CoG height above ground", "positive")
+    Ixx: Scalar = _p("kg m^2", "roll inertia about the CoG, sprung axes", "positive")
+    Iyy: Scalar = _p("kg m^2", "pitch inertia about the CoG, sprung axes", "positive")
+    Izz: Scalar = _p("kg m^2", "yaw inertia about the CoG, sprung axes", "positive")
+    Ixz: Scalar = _p("kg m^2", "product of inertia about the CoG, sprung axes")
+    cdA: Scalar = _p("m^2", "aerodynamic drag area c_D A_f", "nonneg")
+    x_a: Scalar = _p("m", "drag point position ahead of the hitch")
+    h_a: Scalar = _p("m", "drag point height above ground")
+    x_front: Scalar = _p("m", "front of the body outline ahead of the hitch (plots, lanes)")
+    x_rear: Scalar = _p("m", "rear of the body outline ahead of the hitch (negative)")
+    width: Scalar = _p("m", "width of the body outline", "positive")
 
 
 class FifthWheel(eqx.Module):
     """Fifth-wheel roll coupling, `model.md` 2.6(d):
     T5 = k5 (phi_t - phi_s) + c5 (dphi_t - dphi_s)."""
 
-    k5: jax.Array = _p("N m/rad", "fifth-wheel roll stiffness", "nonneg")
-    c5: jax.Array = _p("N m s/rad", "fifth-wheel roll damping", "nonneg")
+    k5: Scalar = _p("N m/rad", "fifth-wheel roll stiffness", "nonneg")
+    c5: Scalar = _p("N m s/rad", "fifth-wheel roll damping", "nonneg")
 
 
 class AxleGroups(eqx.Module):
@@ -78,19 +86,19 @@ class AxleGroups(eqx.Module):
     the structure: names, the unit each group belongs to, and which are steered / driven.
     """
 
-    x: jax.Array = _p("m", "group position ahead of the hitch (negative: behind)")
-    b: jax.Array = _p("m", "track width between tyre contacts", "positive")
-    w: jax.Array = _p("m", "lateral spacing of the suspension springs", "positive")
-    k: jax.Array = _p("N/m", "vertical spring rate per side", "positive")
-    c: jax.Array = _p("N s/m", "damper rate per side", "nonneg")
-    k_arb: jax.Array = _p("N m/rad", "auxiliary (anti-roll) roll stiffness", "nonneg")
-    C_alpha: jax.Array = _p("N/rad", "cornering stiffness per side", "positive")
-    C_kappa: jax.Array = _p("N", "longitudinal slip stiffness per side", "positive")
-    sigma: jax.Array = _p("m", "tyre relaxation length", "positive")
     names: tuple[str, ...] = eqx.field(static=True)
     unit: tuple[int, ...] = eqx.field(static=True)
     steered: tuple[bool, ...] = eqx.field(static=True)
     driven: tuple[bool, ...] = eqx.field(static=True)
+    x: PerGroup = _p("m", "group position ahead of the hitch (negative: behind)")
+    b: PerGroup = _p("m", "track width between tyre contacts", "positive")
+    w: PerGroup = _p("m", "lateral spacing of the suspension springs", "positive")
+    k: PerGroup = _p("N/m", "vertical spring rate per side", "positive")
+    c: PerGroup = _p("N s/m", "damper rate per side", "nonneg")
+    k_arb: PerGroup = _p("N m/rad", "auxiliary (anti-roll) roll stiffness", "nonneg")
+    C_alpha: PerGroup = _p("N/rad", "cornering stiffness per side", "positive")
+    C_kappa: PerGroup = _p("N", "longitudinal slip stiffness per side", "positive")
+    sigma: PerGroup = _p("m", "tyre relaxation length", "positive")
 
     def __check_init__(self):
         n = len(self.names)
@@ -133,12 +141,12 @@ class TruckParams(eqx.Module):
     trailer: Unit
     axles: AxleGroups
     fifth_wheel: FifthWheel
-    g: jax.Array = _p("m/s^2", "gravitational acceleration", "positive")
-    rho: jax.Array = _p("kg/m^3", "air density", "nonneg")
-    h_H: jax.Array = _p("m", "hitch height = height of the roll and pitch axes", "positive")
-    c1: jax.Array = _p("-", "rolling-resistance coefficient, constant term", "nonneg")
-    c2: jax.Array = _p("s^2/m^2", "rolling-resistance coefficient, speed^2 term", "nonneg")
-    mu: jax.Array = _p("-", "tyre-road friction (used only by a saturating tyre)", "positive")
+    g: Scalar = _p("m/s^2", "gravitational acceleration", "positive")
+    rho: Scalar = _p("kg/m^3", "air density", "nonneg")
+    h_H: Scalar = _p("m", "hitch height = height of the roll and pitch axes", "positive")
+    c1: Scalar = _p("-", "rolling-resistance coefficient, constant term", "nonneg")
+    c2: Scalar = _p("s^2/m^2", "rolling-resistance coefficient, speed^2 term", "nonneg")
+    mu: Scalar = _p("-", "tyre-road friction (used only by a saturating tyre)", "positive")
 
     # ------------------------------------------------------------------ presets
     @classmethod
@@ -182,7 +190,7 @@ class TruckParams(eqx.Module):
         return dataclasses.replace(p, axles=axles)
 
     # ------------------------------------------------------------------ derived quantities
-    def axle_loads(self, xp=jnp) -> tuple[jax.Array, jax.Array]:
+    def axle_loads(self, xp=jnp) -> tuple[FloatLike, FloatLike]:
         """Static axle-group loads [N] (shape `(n_groups,)`) and the kingpin load [N]
         (`model.md` 2.7).
 
@@ -209,12 +217,12 @@ class TruckParams(eqx.Module):
         loads = xp.where(m_f, L_f / n_f, xp.where(m_r, L_r / n_r, L_s / n_s))
         return loads, F_K
 
-    def static_preloads(self) -> jax.Array:
+    def static_preloads(self) -> Float[AnyArray, " stations"]:
         """Static spring preload F_0 per station [N], shape `(n_stations,)`, left before right."""
         loads, _ = self.axle_loads()
         return jnp.repeat(loads / 2, 2)
 
-    def kingpin_load(self) -> jax.Array:
+    def kingpin_load(self) -> FloatLike:
         """Static vertical load through the fifth wheel [N]."""
         return self.axle_loads()[1]
 
@@ -233,7 +241,7 @@ class TruckParams(eqx.Module):
                 out.append(f.name)
         return out
 
-    def get(self, name: str) -> jax.Array:
+    def get(self, name: str) -> Float[AnyArray, "*batch"]:
         """The value of the parameter named `name` (see `leaf_names`)."""
         getter, idx, _ = resolve(self, name)
         v = getter(self)
@@ -248,7 +256,20 @@ class TruckParams(eqx.Module):
             raise ParameterError(f"{name} must have shape {jnp.shape(old)}, got {jnp.shape(new)}")
         return eqx.tree_at(getter, self, new)
 
-    def values(self, names: Sequence[str]) -> jax.Array:
+    def checked_names(self, names: str | Sequence[str], what: str) -> tuple[str, ...]:
+        """`names` (one dotted name or several) as a tuple, checked: at least one, none twice,
+        each a parameter of this set; else a `ParameterError` whose message starts with
+        `what`."""
+        names = (names,) if isinstance(names, str) else tuple(names)
+        if not names:
+            raise ParameterError(f"{what} names no parameter")
+        if len(set(names)) != len(names):
+            raise ParameterError(f"{what} names a parameter twice: {names}")
+        for n in names:
+            self.get(n)  # raises ParameterError with the closest known names
+        return names
+
+    def values(self, names: Sequence[str]) -> Float[AnyArray, " names"]:
         """The values of the parameters `names` as one vector (SI units)."""
         return jnp.stack([jnp.asarray(self.get(n)) for n in names])
 
@@ -297,13 +318,13 @@ class TruckParams(eqx.Module):
         `jit`); traced values are skipped."""
         if _VALIDATED.get(id(self)) is self:  # immutable: once valid, always valid
             return self
-        if any(isinstance(l, jax.core.Tracer) for l in jax.tree_util.tree_leaves(self)):
+        if not all(is_concrete(leaf) for leaf in jax.tree_util.tree_leaves(self)):
             return self
         _validation.validate(self)
         _VALIDATED[id(self)] = self
         return self
 
-    def is_valid(self) -> jax.Array:
+    def is_valid(self) -> Bool[AnyArray, ""]:
         """The value rules of `validate` as a traceable boolean scalar: every value finite and in
         its range, both inertia tensors positive definite, the outlines and the tractor's axle
         order consistent, every static axle load and the kingpin load positive (the structural

@@ -1,8 +1,8 @@
-"""A learned residual beside the physics (the hybrid model of issue 7): generalised forces
+"""A learned residual beside the physics (the hybrid model): generalised forces
 added to the 8 equations of motion of `model.TractorSemitrailer` (`ResidualForces`, generic),
 or a learned tyre law that reaches them the same way: an MLP correction of the lateral force
 (`TyreResidual`) or a learned saturation curve in the similarity form (`SaturationResidual`,
-the one that generalises to held-out runs on saturating tyres; README, issue 7).
+the one that generalises to held-out runs on saturating tyres).
 
 `ResidualForces` maps the state and input to 8 generalised forces on the generalised speeds
 (v_x, v_y [N]; roll, pitch, yaw of the tractor, then of the trailer [N m]) that
@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._types import AnyArray, Float, Inputs, State
 from ._state import I_VY, SL_ALPHA, SL_ANGLES, SL_RATES
 from ._tyres import AbstractTyreModel, LinearTyre
 
@@ -34,7 +35,14 @@ FEATURE_SCALE = {"vy": 1.0, "rate": 0.3, "roll": 0.05, "articulation": 0.2, "alp
 """Typical magnitudes [m/s, rad/s, rad, rad, rad, rad] the features are divided by."""
 
 
-def features(x: jax.Array, u: jax.Array) -> jax.Array:
+def _zero_last_layer(net: eqx.nn.MLP) -> eqx.nn.MLP:
+    """`net` with its last layer's weight and bias zero: its output is 0 until trained."""
+    last = net.layers[-1]
+    return eqx.tree_at(lambda n: (n.layers[-1].weight, n.layers[-1].bias), net,
+                       (jnp.zeros_like(last.weight), jnp.zeros_like(jnp.asarray(last.bias))))
+
+
+def features(x: State, u: Inputs) -> Float[AnyArray, " features"]:
     """The residual's scaled inputs (see the module docstring) of one state `x` and input `u`:
     `(9 + n_stations,)`."""
     rates, angles = x[SL_RATES], x[SL_ANGLES]
@@ -52,8 +60,8 @@ def features(x: jax.Array, u: jax.Array) -> jax.Array:
 class ResidualForces(eqx.Module):
     """Generalised forces `(8,)` = `force_scale * net(features(x, u))`."""
 
-    net: eqx.Module
-    force_scale: jax.Array = eqx.field(converter=jnp.asarray)  # (8,) [N, N, N m x 6]
+    net: eqx.nn.MLP
+    force_scale: Float[AnyArray, " 8"] = eqx.field(converter=jnp.asarray)  # [N, N, N m x 6]
 
     @classmethod
     def mlp(cls, key, *, n_stations: int = 6, width: int = 16, depth: int = 2,
@@ -61,13 +69,10 @@ class ResidualForces(eqx.Module):
         """An MLP residual (tanh, `depth` hidden layers of `width`) for a truck with
         `n_stations` tyre stations (6 for the three-group nominal truck), last layer zero."""
         net = eqx.nn.MLP(9 + n_stations, 8, width, depth, activation=jax.nn.tanh, key=key)
-        last = net.layers[-1]
-        net = eqx.tree_at(lambda n: (n.layers[-1].weight, n.layers[-1].bias), net,
-                          (jnp.zeros_like(last.weight), jnp.zeros_like(last.bias)))
-        return cls(net, np.asarray(force_scale, float))
+        return cls(_zero_last_layer(net), np.asarray(force_scale, float))
 
-    def __call__(self, x: jax.Array, u: jax.Array) -> jax.Array:
-        f = features(x, u)
+    def __call__(self, x: State, u: Inputs) -> Float[AnyArray, " 8"]:
+        f = jnp.asarray(features(x, u))
         return (self.force_scale * self.net(f.astype(self.force_scale.dtype))).astype(x.dtype)
 
 
@@ -81,7 +86,7 @@ class TyreResidual(AbstractTyreModel):
     the slip relaxation and the longitudinal force. Last layer zero: untrained, it is `base`."""
 
     base: AbstractTyreModel
-    net: eqx.Module
+    net: eqx.nn.MLP
     force_scale: float = eqx.field(static=True, default=1e4)  # [N]
     fz_scale: float = eqx.field(static=True, default=3e4)  # [N]
 
@@ -89,10 +94,7 @@ class TyreResidual(AbstractTyreModel):
     def mlp(cls, key, *, base: AbstractTyreModel | None = None, width: int = 16,
             depth: int = 2) -> "TyreResidual":
         net = eqx.nn.MLP(2, "scalar", width, depth, activation=jax.nn.tanh, key=key)
-        last = net.layers[-1]
-        net = eqx.tree_at(lambda n: (n.layers[-1].weight, n.layers[-1].bias), net,
-                          (jnp.zeros_like(last.weight), jnp.zeros_like(last.bias)))
-        return cls(LinearTyre() if base is None else base, net)
+        return cls(LinearTyre() if base is None else base, _zero_last_layer(net))
 
     def slip_rate(self, alpha, vx_n, vy_n, sigma, v_min):
         return self.base.slip_rate(alpha, vx_n, vy_n, sigma, v_min)
@@ -124,16 +126,17 @@ class SaturationResidual(AbstractTyreModel):
     at `fz_min` in u (a lifted wheel, F_z = 0, keeps finite gradients).
 
     Fit it with a small ridge (`fit(..., weight_decay=1e-2)`): the weights of knots that
-    few samples reach are otherwise poorly determined, and they swing (README, issue 7).
+    few samples reach are otherwise poorly determined, and they swing (the guide's estimation
+    section).
 
     Why this form and not an MLP on the slip (`TyreResidual`): the tyre force is a function of
     slip and load that the similarity method normalises to one curve of u, and a spline with
     fixed knots and a ridge on its slope changes goes on straight where the data end instead
     of wherever a tanh network bends; with it the hybrid gains on held-out runs where the MLPs
-    lost (README, issue 7)."""
+    lost (the guide's estimation section)."""
 
     base: AbstractTyreModel
-    w: jax.Array  # (K,) [-] minus the slope changes of g(u) at the knots
+    w: Float[AnyArray, " knots"]  # [-] minus the slope changes of g(u) at the knots
     knots: tuple[float, ...] = eqx.field(static=True)  # (K,) [-] b_k, utilisations
     fz_min: float = eqx.field(static=True, default=1.0)  # [N] floor of F_z in u
 

@@ -18,10 +18,10 @@ right (left side up); pitch > 0 nose down; steering > 0 to the left.
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 
-from ._params import AxleGroups
+from .._types import AnyArray, Float, RealScalar, State
+from ._params import AxleGroups, TruckParams
 
 
 BASE_STATE_NAMES = (
@@ -62,15 +62,15 @@ STATE_NAMES = (
 class TruckInput(eqx.Module):
     """Driver inputs: front steering angle [rad] and drive slip ratios, left and right [-]."""
 
-    delta_f: jax.Array
-    kappa_left: jax.Array
-    kappa_right: jax.Array
+    delta_f: Float[AnyArray, "*batch"]
+    kappa_left: Float[AnyArray, "*batch"]
+    kappa_right: Float[AnyArray, "*batch"]
 
-    def ravel(self) -> jax.Array:
+    def ravel(self) -> Float[AnyArray, "*batch 3"]:
         return jnp.stack([self.delta_f, self.kappa_left, self.kappa_right], axis=-1)
 
     @classmethod
-    def unravel(cls, u: jax.Array) -> "TruckInput":
+    def unravel(cls, u: Float[AnyArray, "*batch 3"]) -> "TruckInput":
         return cls(u[..., 0], u[..., 1], u[..., 2])
 
 
@@ -81,18 +81,18 @@ class TruckState(eqx.Module):
     stations.
     """
 
-    vx: jax.Array  # hitch longitudinal velocity, tractor frame [m/s]
-    vy: jax.Array  # hitch lateral velocity, tractor frame [m/s]
-    pos: jax.Array  # (x_t, y_t, x_s, y_s) CoG ground positions [m], shape (4,)
-    roll_rate: jax.Array  # [rad/s], shape (2,)
-    pitch_rate: jax.Array  # [rad/s], shape (2,)
-    yaw_rate: jax.Array  # [rad/s], shape (2,)
-    roll: jax.Array  # [rad], shape (2,)
-    pitch: jax.Array  # [rad], shape (2,)
-    yaw: jax.Array  # [rad], shape (2,)
-    alpha: jax.Array  # tyre slip angles [rad], shape (n_stations,)
+    vx: Float[AnyArray, "*batch"]  # hitch longitudinal velocity, tractor frame [m/s]
+    vy: Float[AnyArray, "*batch"]  # hitch lateral velocity, tractor frame [m/s]
+    pos: Float[AnyArray, "*batch 4"]  # (x_t, y_t, x_s, y_s) CoG ground positions [m]
+    roll_rate: Float[AnyArray, "*batch 2"]  # [rad/s]
+    pitch_rate: Float[AnyArray, "*batch 2"]  # [rad/s]
+    yaw_rate: Float[AnyArray, "*batch 2"]  # [rad/s]
+    roll: Float[AnyArray, "*batch 2"]  # [rad]
+    pitch: Float[AnyArray, "*batch 2"]  # [rad]
+    yaw: Float[AnyArray, "*batch 2"]  # [rad]
+    alpha: Float[AnyArray, "*batch stations"]  # tyre slip angles [rad]
 
-    def ravel(self) -> jax.Array:
+    def ravel(self) -> Float[AnyArray, "*batch states"]:
         rates = jnp.stack([self.roll_rate, self.pitch_rate, self.yaw_rate], axis=-1)
         angles = jnp.stack([self.roll, self.pitch, self.yaw], axis=-1)
         return jnp.concatenate([
@@ -101,7 +101,7 @@ class TruckState(eqx.Module):
             self.alpha], axis=-1)
 
     @classmethod
-    def unravel(cls, x: jax.Array) -> "TruckState":
+    def unravel(cls, x: Float[AnyArray, "*batch states"]) -> "TruckState":
         rates = x[..., SL_RATES].reshape(x.shape[:-1] + (2, 3))
         angles = x[..., SL_ANGLES].reshape(x.shape[:-1] + (2, 3))
         return cls(vx=x[..., I_VX], vy=x[..., I_VY], pos=x[..., SL_POS],
@@ -110,7 +110,7 @@ class TruckState(eqx.Module):
                    alpha=x[..., SL_ALPHA])
 
 
-def straight_running(params, speed) -> jax.Array:
+def straight_running(params: TruckParams, speed: RealScalar) -> State:
     """Flat state of straight running at `speed` [m/s]: hitch at the origin heading along +X, every
     angle, rate and slip zero; the CoG positions are the static ones (x_t = tractor.x_G, x_s =
     trailer.x_G), consistent with the hitch."""

@@ -16,11 +16,15 @@ round-off (tests check it):
   force element is declaring it there.
 """
 
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._types import AnyArray, Float, Inputs, InputsLike, RealScalar, State, StateLike
 from . import _forces as forces, _kane_ad, _kinematics as kin
 from ._layout import StationLayout
 from ._params import TRACTOR, TRAILER, TruckParams
@@ -31,15 +35,15 @@ from ._tyres import AbstractTyreModel, LinearTyre, wheel_velocity
 class Outputs(eqx.Module):
     """Model outputs at one instant (`model.md` 2.9). Per-unit arrays are (tractor, trailer)."""
 
-    Fz: jax.Array  # normal load per tyre station [N]
-    Fy: jax.Array  # lateral tyre force per station, wheel axes [N]
-    LTR: jax.Array  # load-transfer ratio per unit [-], > 0 in a left turn, |LTR| = 1 lift-off
-    ay: jax.Array  # lateral acceleration of each unit's CoG, unsprung y axis [m/s^2]
-    articulation: jax.Array  # Gamma = yaw_t - yaw_s [rad]
-    hitch_x: jax.Array  # hitch ground position X_H [m]
-    hitch_y: jax.Array  # hitch ground position Y_H [m]
-    lift_off: jax.Array  # per station: 1.0 where the normal load has reached zero
-    low_speed: jax.Array  # 1.0 when a wheel's longitudinal speed is below v_min (regularised)
+    Fz: Float[AnyArray, "*time stations"]  # normal load per tyre station [N]
+    Fy: Float[AnyArray, "*time stations"]  # lateral tyre force per station, wheel axes [N]
+    LTR: Float[AnyArray, "*time 2"]  # load-transfer ratio per unit [-], > 0 in a left turn
+    ay: Float[AnyArray, "*time 2"]  # lateral acceleration of each unit's CoG [m/s^2]
+    articulation: Float[AnyArray, "*time"]  # Gamma = yaw_t - yaw_s [rad]
+    hitch_x: Float[AnyArray, "*time"]  # hitch ground position X_H [m]
+    hitch_y: Float[AnyArray, "*time"]  # hitch ground position Y_H [m]
+    lift_off: Float[AnyArray, "*time stations"]  # 1.0 where the normal load has reached zero
+    low_speed: Float[AnyArray, "*time"]  # 1.0 when a wheel's speed is below v_min
 
 
 def output_names(params: TruckParams) -> dict[str, tuple[str, ...]]:
@@ -58,7 +62,7 @@ OUTPUT_UNITS = {"Fz": "N", "Fy": "N", "LTR": "-", "ay": "m/s^2", "articulation":
 _BODY_SPEEDS = np.array([[0, 1, 2, 3, 4], [0, 1, 5, 6, 7]])
 
 
-def _materialise(*arrays):
+def _materialise(*arrays) -> tuple[jax.Array, ...]:
     """The arrays, each computed once. XLA fuses a value into every consumer fusion and
     recomputes it there; for the values that feed many fusions (the trig of the angles, the CoG
     offsets, rotated inertias, bias accelerations, spring forces, wheel speeds, normal loads)
@@ -83,14 +87,26 @@ def _inv3_sym(a, b, c, d, e, f):
     return A * inv_det, B * inv_det, C * inv_det, E * inv_det, F * inv_det, I * inv_det
 
 
-class _Eval:
+class _Eval(NamedTuple):
     """What one evaluation of the model computes, shared by the vector field, the outputs and
     the residual. Body quantities are arrays over (tractor, trailer); `M` holds the upper
     triangle of each body's 5x5 mass matrix in its speeds (vx, vy, droll, dpitch, dyaw), keyed
     by (k, l), `f` its forcing Q - h."""
 
-    def __init__(self, **kw):
-        self.__dict__.update(kw)
+    M: dict
+    f: list
+    cols: tuple
+    a0: tuple
+    pos_dot: Any
+    alpha_dot: Any
+    slip_mass: Any
+    fz: Any
+    fz_raw: Any
+    fy: Any
+    vx_n: Any
+    yaw: Any
+    x_G: Any
+    lay: StationLayout
 
 
 class TractorSemitrailer(eqx.Module):
@@ -111,7 +127,7 @@ class TractorSemitrailer(eqx.Module):
     tyre: AbstractTyreModel = LinearTyre()
     v_min: float = eqx.field(static=True, default=1.0)
     v_sign: float = eqx.field(static=True, default=0.1)
-    learned: eqx.Module | None = None
+    learned: Callable[[jax.Array, jax.Array], jax.Array] | None = None
 
     def state_names(self, params: TruckParams) -> tuple[str, ...]:
         return state_names(params.axles)
@@ -247,7 +263,8 @@ class TractorSemitrailer(eqx.Module):
         return a, r  # hitch accelerations; (roll, pitch, yaw) accelerations over the bodies
 
     # ------------------------------------------------------------ public API
-    def mass_and_forcing(self, x, u, params: TruckParams):
+    def mass_and_forcing(self, x: State, u: Inputs, params: TruckParams
+                         ) -> tuple[Float[AnyArray, "8 8"], Float[AnyArray, " 8"]]:
         """(M_u, f_u): the 8x8 mass matrix and forcing of the generalised speeds
         (vx, vy, rates of tractor, rates of trailer), `model.md` 2.5 (production form)."""
         return self._assemble(self._evaluate(x, u, params), x.dtype)
@@ -266,14 +283,15 @@ class TractorSemitrailer(eqx.Module):
             f = f.at[idx].add(fb[b])
         return M, f
 
-    def vector_field(self, t, x, u, params: TruckParams):
+    def vector_field(self, t: RealScalar, x: State, u: Inputs, params: TruckParams) -> State:
         """x' = f(x, u) with the state layout of `jaxtruck.state`. `t` is unused (autonomous)."""
         ev = self._evaluate(x, u, params)
         a, r = self._solve(ev)
         return jnp.concatenate([jnp.stack(a), ev.pos_dot, jnp.stack(r, -1).reshape(6),
                                 x[SL_RATES], ev.alpha_dot])
 
-    def implicit_form(self, x, u, params: TruckParams):
+    def implicit_form(self, x: State, u: Inputs, params: TruckParams
+                      ) -> tuple[Float[AnyArray, "states states"], State]:
         """(M, f) of the paper's implicit form M x' = f (`model.md` 2.10), n x n and n, from
         one evaluation of the model."""
         ev = self._evaluate(x, u, params)
@@ -282,7 +300,8 @@ class TractorSemitrailer(eqx.Module):
                              ev.slip_mass * ev.alpha_dot])
         return self._full_mass(M_u, ev, x), f
 
-    def mass_matrix(self, x, u, params: TruckParams):
+    def mass_matrix(self, x: State, u: Inputs, params: TruckParams
+                    ) -> Float[AnyArray, "states states"]:
         """M of the paper's implicit form (`model.md` 2.10), n x n. It depends on the steering
         input too, through the wheel speeds sigma / v_x,n of the steered tyres."""
         ev = self._evaluate(x, u, params)
@@ -294,14 +313,15 @@ class TractorSemitrailer(eqx.Module):
         diag = jnp.ones(n, x.dtype).at[SL_ALPHA].set(ev.slip_mass)
         return jnp.diag(diag).at[np.ix_(speeds, speeds)].set(M_u)
 
-    def residual(self, t, x, xdot, u, params: TruckParams):
+    def residual(self, t: RealScalar, x: State, xdot: State, u: Inputs,
+                 params: TruckParams) -> State:
         """The paper's implicit residual F(x, x', u, p, t) = M x' - f(x, u, p, t)
         (`model.md` 2.10; M depends on x, p and the steering, see `mass_matrix`): zero exactly
         when x' is the vector field."""
         M, f = self.implicit_form(x, u, params)
         return M @ xdot - f
 
-    def outputs(self, x, u, params: TruckParams) -> Outputs:
+    def outputs(self, x: State, u: Inputs, params: TruckParams) -> Outputs:
         """Normal loads, LTR, lateral accelerations, articulation, hitch position, lift-off."""
         ev = self._evaluate(x, u, params)
         a, r = self._solve(ev)
@@ -316,18 +336,19 @@ class TractorSemitrailer(eqx.Module):
                        low_speed=jnp.any(ev.vx_n < self.v_min).astype(x.dtype))
 
     # ------------------------------------------------------------ the AD statement (oracle)
-    def mass_and_forcing_ad(self, x, u, params: TruckParams):
+    def mass_and_forcing_ad(self, x: State, u: Inputs, params: TruckParams
+                            ) -> tuple[Float[AnyArray, "8 8"], Float[AnyArray, " 8"]]:
         """(M_u, f_u) by Kane's method with automatic differentiation (`model.md` 2.13): the
         statement of the physics that the production form is checked against (see
         `jaxtruck.model._kane_ad`)."""
         return _kane_ad.mass_and_forcing_ad(self, x, u, params)
 
 
-def rhs(x: jax.Array, inputs: jax.Array, params: TruckParams) -> jax.Array:
+def rhs(x: StateLike, inputs: InputsLike, params: TruckParams) -> State:
     """Flat entry point: x' = f(x, inputs) for the default `TractorSemitrailer()`.
 
     `x` in the order of `jaxtruck.STATE_NAMES` (or `state_names(params.axles)`), `inputs` =
     `(delta_f [rad], kappa_left [-], kappa_right [-])`.
     """
-    return TractorSemitrailer().vector_field(0.0, x, inputs, params)
+    return TractorSemitrailer().vector_field(0.0, jnp.asarray(x), jnp.asarray(inputs), params)
 

@@ -28,7 +28,7 @@ class Claim:
     text: str
     how: str
     study: str
-    judge: Callable[[dict], tuple[bool, str]]
+    judge: Callable[[dict], tuple[bool | None, str]]
 
 
 def _g(v, digits=3) -> str:

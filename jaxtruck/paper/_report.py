@@ -4,6 +4,7 @@ figures and the timings."""
 
 import json
 import math
+from typing import Any
 
 import numpy as np
 
@@ -128,7 +129,7 @@ def render_json(measured: dict, meta: dict) -> str:
     return json.dumps(_finite(doc), indent=2, default=_jsonable, allow_nan=False)
 
 
-def _finite(v):
+def _finite(v: Any) -> Any:
     """NaN and infinities as null (strict JSON), through dicts, lists and tuples."""
     if isinstance(v, dict):
         return {k: _finite(x) for k, x in v.items()}

@@ -124,7 +124,7 @@ def envelope_oscillations(envelope, dt: float) -> np.ndarray:
     """Sign changes of the rate of a predicted envelope `(..., T)` [rad] sampled every `dt`
     [s] (above `OSCILLATION_RATE`); NaN samples (beyond a route's end) are left out, never
     read as a drop to zero."""
-    return oscillation_count(np.diff(np.asarray(envelope), axis=-1) / dt)
+    return oscillation_count(np.diff(np.asarray(envelope, dtype=float), axis=-1) / dt)
 
 
 def lateral_offset(x, y, x_nom, y_nom) -> np.ndarray:

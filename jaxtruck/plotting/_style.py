@@ -3,6 +3,7 @@ figure saved atomically and closed."""
 
 import os
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -13,8 +14,8 @@ import matplotlib.pyplot as plt
 from ..io import save_figure
 
 
-STYLE = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
-         "axes.titlesize": 9, "legend.fontsize": 8}
+STYLE: dict[Any, Any] = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3,
+                         "font.size": 9, "axes.titlesize": 9, "legend.fontsize": 8}
 
 
 def save_figures(figs: dict, directory: str | os.PathLike,

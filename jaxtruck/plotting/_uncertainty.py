@@ -37,7 +37,8 @@ def plot_prediction(arrays, title: str = "", zoom: bool = True, zoom_half_width:
             segs = segs[np.isfinite(segs).all(axis=(1, 2))]
             color = _EPS_COLORS[k % len(_EPS_COLORS)]
             for a in pos_axes:
-                a.add_collection(LineCollection(segs, colors=color, linewidths=0.3, alpha=0.25))
+                a.add_collection(LineCollection(list(segs), colors=color, linewidths=0.3,
+                                                alpha=0.25))
                 a.plot([], [], color=color, label=f"eps = {100 * e:g} %")
             roll = np.degrees
             lo, hi = roll(arrays[p + "min_roll_s"]), roll(arrays[p + "max_roll_s"])

@@ -26,7 +26,7 @@ warns and never changes the plan.
 **Evaluation** (`evaluate`): true plants drawn from the distribution (not known to the
 supervisor, whose models are other draws), each run without adaptation (the scenario as it
 is) and with it; `Evaluation.table()` compares peak roll, limit exceedances, roll oscillation,
-lane departures and time lost, `Evaluation.checks()` the issue's acceptance checks. A run with
+lane departures and time lost, `Evaluation.checks()` the acceptance checks. A run with
 adaptation "completes the scenario" when its path arc length reaches the one the same plant
 reached without adaptation at the scenario's end; its metrics are taken up to that instant.
 
@@ -43,7 +43,7 @@ curve the limit commands agreed with those at 1e-6 / 1e-8 to 2e-4 m/s, at 60 % o
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -221,13 +221,13 @@ def _plant(model, scenario, adaptation, nominal, models, p_true, enabled, route_
     t_pred = jnp.linspace(0.0, adaptation.horizon, n_pred + 1, dtype=dtype)
     t_step = jnp.linspace(0.0, adaptation.interval, m + 1, dtype=dtype)
     i_roll = model.state_names(nominal).index("roll_s")
-    kw = dict(throw=False, validate=False, outputs=True)
     solve_pred = solve.replace(rtol=adaptation.rtol, atol=adaptation.atol)
 
     def predict_one(p, x, z, command, t0):
         ctrl = Resumed(adaptation.controller(follower, command), z)
         tr = simulate(model, scenario, p, solve=solve_pred, x0=x, ts=t0 + t_pred,
-                      controller=ctrl, **kw)
+                      controller=ctrl, throw=False, validate=False, outputs=True)
+        assert tr.path is not None  # a closed-loop scenario (checked by adapt)
         ratio = severity(tr, p, adaptation.limits, lane_width)
         # only the road of the manoeuvre counts: beyond its end the path runs out (the
         # look-ahead clamps, the nearest point may jump back), so every sample from the first
@@ -248,15 +248,16 @@ def _plant(model, scenario, adaptation, nominal, models, p_true, enabled, route_
         z = z.at[2].set(jnp.where(restart, v_now, z[2]))
         ctrl = Resumed(adaptation.controller(follower, new), z)
         tr = simulate(model, scenario, p_true, solve=solve, x0=x, ts=t0 + t_step,
-                      controller=ctrl, **kw)
+                      controller=ctrl, throw=False, validate=False, outputs=True)
+        assert tr.path is not None
         plan = jax.vmap(lambda xi: follower.target_speed(xi, p_true))(tr.x[:-1])
-        rec = dict(x=tr.x[:-1], z=tr.z[:-1], u=tr.u[:-1],
-                   target=jnp.minimum(plan, tr.z[:-1, 2]),
-                   ratio=severity(tr, p_true, adaptation.limits, lane_width)[:-1],
-                   s=tr.path.s[:-1], level=lvl, risk=risk, command=new,
-                   roll_s_lower=_finite(jnp.min(jnp.where(ok[:, None], roll, jnp.inf), 0)),
-                   roll_s_upper=_finite(jnp.max(jnp.where(ok[:, None], roll, -jnp.inf), 0)),
-                   roll_s_nominal=roll[0], step_status=status_code(tr).astype(jnp.int32))
+        rec: dict[str, Any] = dict(x=tr.x[:-1], z=tr.z[:-1], u=tr.u[:-1],
+            target=jnp.minimum(plan, tr.z[:-1, 2]),
+            ratio=severity(tr, p_true, adaptation.limits, lane_width)[:-1],
+            s=tr.path.s[:-1], level=lvl, risk=risk, command=new,
+            roll_s_lower=_finite(jnp.min(jnp.where(ok[:, None], roll, jnp.inf), 0)),
+            roll_s_upper=_finite(jnp.max(jnp.where(ok[:, None], roll, -jnp.inf), 0)),
+            roll_s_nominal=roll[0], step_status=status_code(tr).astype(jnp.int32))
         return (tr.x[-1], tr.z[-1], new), rec
 
     z0 = jnp.concatenate([follower.init(x0, p_true), v_free[None]])

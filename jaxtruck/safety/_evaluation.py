@@ -124,7 +124,7 @@ class Evaluation(eqx.Module):
         """`(P,)` whether the supervisor raised WARNING or CRITICAL before completing."""
         before = self.run.t_decision[None] <= np.nan_to_num(self.adapted.t_complete,
                                                             nan=np.inf)[:, None]
-        return ((self.run.level >= int(Level.WARNING)) & before).any(axis=1)
+        return np.asarray(((self.run.level >= int(Level.WARNING)) & before).any(axis=1))
 
     def table(self) -> list[tuple[str, float, float]]:
         """(quantity, without adaptation, with adaptation) rows over the plants that solved
@@ -177,7 +177,7 @@ class Evaluation(eqx.Module):
             "no failed solve": bool(ok.all()),
         }
 
-    def arrays(self, route_end: float) -> dict[str, np.ndarray]:
+    def arrays(self, route_end: float | None) -> dict[str, np.ndarray]:
         """Named NumPy arrays of the `jaxtruck warn` npz layout (`WARN_LAYOUT`); `route_end`
         [m] the scenario's (`Scenario.route_end`), for the nominal plant's `t_end`."""
         ev, rows, checks = self, self.table(), self.checks()
@@ -242,10 +242,10 @@ class Evaluation(eqx.Module):
         return rise & (run.level >= int(Level.WARNING))
 
 
-def time_at(t, s, s_end) -> float:
+def time_at(t, s, s_end: float | None) -> float:
     """The first time [s] at which the arc length `s` [m] reaches `s_end` [m] (the last time
-    if never)."""
-    hit = np.flatnonzero(np.asarray(s) >= s_end)
+    if never, or without an end)."""
+    hit = np.flatnonzero(np.asarray(s) >= (np.inf if s_end is None else s_end))
     return float(np.asarray(t)[hit[0]] if hit.size else np.asarray(t)[-1])
 
 
@@ -276,6 +276,8 @@ def evaluate(model: TractorSemitrailer, scenario: Scenario,
     nominal = distribution.params
     base = rollout(model, scenario, true, outputs=True, devices=devices, solve=solve)
     tr = base.trajectory
+    if scenario.path is None:
+        raise InputError(f"evaluate needs a closed-loop scenario; {scenario.name!r} has no path")
     lane_width = scenario.path.lane_width
     base_ratio = eqx.filter_vmap(lambda tr, p: severity(tr, p, adaptation.limits, lane_width))(
         tr, true)

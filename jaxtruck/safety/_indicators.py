@@ -32,6 +32,7 @@ import numpy as np
 
 from .._core import as_float as _f, is_concrete as _concrete
 from .._errors import InputError
+from .._types import AnyArray, ArrayLike, Bool, Float, Int, RealScalar
 from ..model import ROLL_LIMIT_DEG, ParameterError, TruckParams
 from ..sim import Trajectory
 
@@ -77,7 +78,7 @@ def indicator_indices(indicators: Sequence[str]) -> tuple[int, ...]:
 
 
 def severity(traj: Trajectory, params: TruckParams, limits: Limits,
-             lane_width: float | None = None) -> jax.Array:
+             lane_width: RealScalar | None = None) -> Float[AnyArray, "*batch time 4"]:
     """`(T, 4)` the ratio of each indicator (`INDICATORS`) to its limit at each saved time of
     one trajectory (vmap for batches). Needs `simulate(..., outputs=True)`; the `lane` column
     is NaN without a path or a `lane_width` [m]."""
@@ -95,9 +96,10 @@ def severity(traj: Trajectory, params: TruckParams, limits: Limits,
     return jnp.concatenate([roll, ltr[..., None], lane[..., None]], axis=-1)
 
 
-def first_exceedance(t: jax.Array, ratio: jax.Array) -> jax.Array:
+def first_exceedance(t: Float[ArrayLike, " time"], ratio: Float[ArrayLike, "time ..."]
+                     ) -> Float[AnyArray, "..."]:
     """The first time in `t` `(T,)` at which `ratio` `(T, ...)` is above 1 (NaN if never)."""
-    hit = ratio > 1.0
+    hit = jnp.asarray(ratio) > 1.0
     i = jnp.argmax(hit, axis=0)
     return jnp.where(jnp.any(hit, axis=0), jnp.asarray(t)[i], jnp.nan)
 
@@ -115,15 +117,16 @@ class Risk(eqx.Module):
     - `nominal_exceeds` `()`: whether the nominal model (member 0) exceeds a chosen indicator.
     """
 
-    probability: jax.Array
-    exceedance: jax.Array
-    earliest: jax.Array
-    worst: jax.Array
-    worst_selected: jax.Array
-    nominal_exceeds: jax.Array
+    probability: Float[AnyArray, "*batch 4"]
+    exceedance: Float[AnyArray, "*batch"]
+    earliest: Float[AnyArray, "*batch 4"]
+    worst: Float[AnyArray, "*batch 4"]
+    worst_selected: Float[AnyArray, "*batch"]
+    nominal_exceeds: Bool[AnyArray, "*batch"]
 
 
-def ensemble_risk(ratio: jax.Array, t: jax.Array, ok: jax.Array,
+def ensemble_risk(ratio: Float[ArrayLike, "models time 4"], t: Float[ArrayLike, " time"],
+                  ok: Bool[ArrayLike, " models"],
                   indicators: Sequence[str] = ROLLOVER) -> Risk:
     """The `Risk` of an ensemble's ratios `(N, T, 4)` (`severity` per model) at times `t`
     `(T,)`; `ok` `(N,)` marks the models that solved (the others count as exceeding every
@@ -165,7 +168,8 @@ _MESSAGES = {
 }
 
 
-def level(risk: Risk, *, caution: float = 0.9, critical: float = 0.5) -> jax.Array:
+def level(risk: Risk, *, caution: RealScalar = 0.9, critical: RealScalar = 0.5
+          ) -> Int[AnyArray, "*batch"]:
     """The `Level` (as an integer array; traceable) of `risk`: CRITICAL when the nominal model
     exceeds or the probability of exceedance is at least `critical`, WARNING when any model
     exceeds, CAUTION when the worst ratio is at least `caution`, else NONE."""
@@ -175,18 +179,19 @@ def level(risk: Risk, *, caution: float = 0.9, critical: float = 0.5) -> jax.Arr
         [int(Level.CRITICAL), int(Level.WARNING), int(Level.CAUTION)], int(Level.NONE))
 
 
-def exceedance_events(ratio: jax.Array) -> jax.Array:
+def exceedance_events(ratio: Float[ArrayLike, " time"]) -> Int[AnyArray, ""]:
     """The number of exceedance events in the series `ratio` `(T,)`: the times it goes from at
     or below 1 to above it (a series that starts above 1 counts one at its start)."""
-    hit = ratio > 1.0
+    hit = jnp.asarray(ratio) > 1.0
     return jnp.sum(hit[1:] & ~hit[:-1]) + hit[0]
 
 
-def oscillations(rate: jax.Array, threshold) -> jax.Array:
+def oscillations(rate: Float[ArrayLike, " time"], threshold: RealScalar) -> Int[AnyArray, ""]:
     """The number of sign changes of `rate` `(T,)` counted only between samples whose
     magnitude exceeds `threshold` (a signal that reverses without reaching the threshold in
     between does not count: small wiggles and noise around zero are ignored). For a roll rate
     [rad/s], twice the number of roll oscillation cycles above that rate."""
+    rate = jnp.asarray(rate)
     big = jnp.abs(rate) > threshold
     sign = jnp.where(big, jnp.sign(rate), 0.0)
     idx = jnp.arange(rate.shape[0])

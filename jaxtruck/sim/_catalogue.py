@@ -50,16 +50,20 @@ DT_SAVE = ("s", "output sample interval", None, 1.0)
 LANE = ("m", "lane width (the path is the lane's centre)", 2.6, 10.0)
 
 
-def named(name: str, closed_loop: bool = False, **settings):
+def named(name: str, settings: dict[str, tuple], closed_loop: bool = False):
     """Register the scenario builder `build(**settings)` as `name`: its keyword defaults are
     the settings' defaults, `settings` gives each one's (unit, meaning, low, high[, positive]).
     The function returned checks the settings and records them."""
     def wrap(build):
-        sig = inspect.signature(build)
+        def setting(key, default):
+            unit, doc, low, high, *positive = settings[key]
+            return Setting(key, unit, doc, float(default), low, high,
+                           positive[0] if positive else True)
+
         spec = ScenarioSpec(
-            name=name, doc=inspect.getdoc(build).split("\n\n")[0].replace("\n", " "),
-            settings=tuple(Setting(k, *settings[k][:2], float(p.default), *settings[k][2:])
-                           for k, p in sig.parameters.items()),
+            name=name, doc=(inspect.getdoc(build) or "").split("\n\n")[0].replace("\n", " "),
+            settings=tuple(setting(k, p.default)
+                           for k, p in inspect.signature(build).parameters.items()),
             build=build, closed_loop=closed_loop)
         SCENARIOS[name] = spec
 
@@ -67,7 +71,6 @@ def named(name: str, closed_loop: bool = False, **settings):
         def make(**values) -> Scenario:
             return spec(**values)
 
-        make.spec = spec
         return make
     return wrap
 
@@ -86,10 +89,10 @@ def _held(name, duration, speed_kmh, steer, dt_save):
                     controller=SteerWithSpeedControl(steer=steer, target=Constant(v)))
 
 
-@named("ramp-steer", speed_kmh=SPEED,
+@named("ramp-steer", dict(speed_kmh=SPEED,
        delta_final_deg=("deg", "final steering angle", -30, 30, False),
        ramp_time=("s", "time of the steering ramp", None, 600.0), duration=DURATION,
-       dt_save=DT_SAVE)
+       dt_save=DT_SAVE))
 def ramp_steer(*, speed_kmh: float = 50.0, delta_final_deg: float = 8.0, ramp_time: float = 5.0,
                duration: float = 5.0, dt_save: float = 0.01) -> Scenario:
     """The paper's sensitivity scenario: speed held at `speed_kmh` by the PI slip controller,
@@ -98,13 +101,13 @@ def ramp_steer(*, speed_kmh: float = 50.0, delta_final_deg: float = 8.0, ramp_ti
                  Ramp(math.radians(delta_final_deg), ramp_time), dt_save)
 
 
-@named("increasing-curve", closed_loop=True, speed_kmh=SPEED,
+@named("increasing-curve", dict(speed_kmh=SPEED,
        radius=("m", "radius of the final arc", 15.0, 10_000.0),
        straight_length=("m", "straight before the curve", 0.0, 10_000.0, False),
        clothoid_length=("m", "length over which the curvature rises to 1/radius", None,
                         10_000.0),
        arc_length=("m", "length of the final arc", None, 10_000.0), duration=DURATION,
-       lane_width=LANE, dt_save=DT_SAVE)
+       lane_width=LANE, dt_save=DT_SAVE), closed_loop=True)
 def increasing_curve(*, speed_kmh: float = 45.0, radius: float = 35.0,
                      straight_length: float = 30.0, clothoid_length: float = 200.0,
                      arc_length: float = 50.0, duration: float = 22.4,
@@ -123,14 +126,14 @@ def increasing_curve(*, speed_kmh: float = 45.0, radius: float = 35.0,
                     controller=PathFollower(path=path, speed=constant_speed(v)), path=path)
 
 
-@named("overtake", closed_loop=True, speed_kmh=SPEED,
+@named("overtake", dict(speed_kmh=SPEED,
        final_speed_kmh=("km/h", "target speed in the left lane and after", 3.6, 150.0),
        lane_offset=("m", "lateral shift of each lane change (> 0: to the left, then back)",
                     -20.0, 20.0, False),
        change_length=("m", "length of the lane change to the left", None, 10_000.0),
        left_length=("m", "length driven in the left lane", None, 10_000.0),
        return_length=("m", "length of the lane change back", None, 10_000.0),
-       duration=DURATION, lane_width=LANE, dt_save=DT_SAVE)
+       duration=DURATION, lane_width=LANE, dt_save=DT_SAVE), closed_loop=True)
 def overtake(*, speed_kmh: float = 65.0, final_speed_kmh: float = 85.0,
              lane_offset: float = 3.5, change_length: float = 90.0, left_length: float = 150.0,
              return_length: float = 110.0, duration: float = 22.0, lane_width: float = 3.5,
@@ -158,7 +161,7 @@ _SINE = dict(speed_kmh=SPEED, amplitude_deg=("deg", "steering amplitude", -30, 3
              dt_save=DT_SAVE)
 
 
-@named("sine-steer", **_SINE)
+@named("sine-steer", _SINE)
 def sine_steer(*, speed_kmh: float = 60.0, amplitude_deg: float = math.degrees(0.03),
                frequency_hz: float = 0.5, t_start: float = 0.5, duration: float = 6.0,
                dt_save: float = 0.01) -> Scenario:
@@ -168,7 +171,7 @@ def sine_steer(*, speed_kmh: float = 60.0, amplitude_deg: float = math.degrees(0
                  Sine(math.radians(amplitude_deg), frequency_hz, t_start), dt_save)
 
 
-@named("slalom", **_SINE)
+@named("slalom", _SINE)
 def slalom(*, speed_kmh: float = 60.0, amplitude_deg: float = math.degrees(0.07),
            frequency_hz: float = 0.3, t_start: float = 0.5, duration: float = 10.0,
            dt_save: float = 0.01) -> Scenario:
@@ -183,7 +186,7 @@ def _grid(duration):
     return np.arange(0.0, max(10.0, duration) + 1e-9, 0.01)
 
 
-@named("lane-change", **_SINE)
+@named("lane-change", _SINE)
 def lane_change_steer(*, speed_kmh: float = 60.0, amplitude_deg: float = math.degrees(0.04),
                       frequency_hz: float = 0.4, t_start: float = 1.0, duration: float = 8.0,
                       dt_save: float = 0.01) -> Scenario:
@@ -196,11 +199,11 @@ def lane_change_steer(*, speed_kmh: float = 60.0, amplitude_deg: float = math.de
     return _held("lane-change", duration, speed_kmh, Sampled(t, steer), dt_save)
 
 
-@named("acceleration", speed_kmh=SPEED,
+@named("acceleration", dict(speed_kmh=SPEED,
        speed_gain_kmh=("km/h", "rise of the target speed", -150.0, 150.0, False),
        t_start=("s", "start of the rise", 0.0, 600.0, False),
        rise_time=("s", "time of the linear rise", None, 600.0), duration=DURATION,
-       dt_save=DT_SAVE)
+       dt_save=DT_SAVE))
 def acceleration(*, speed_kmh: float = 60.0, speed_gain_kmh: float = 20.0, t_start: float = 1.0,
                  rise_time: float = 6.0, duration: float = 8.0,
                  dt_save: float = 0.01) -> Scenario:

@@ -18,6 +18,7 @@ import numpy as np
 
 from .._core import is_concrete
 from .._errors import InputError
+from .._types import RealScalar
 from ._solvers import RK4
 
 
@@ -42,10 +43,10 @@ class SolveConfig(eqx.Module):
     """
 
     solver: dfx.AbstractSolver = eqx.field(default_factory=dfx.Tsit5)
-    rtol: float = 1e-6
-    atol: float = 1e-8
+    rtol: RealScalar = 1e-6
+    atol: RealScalar = 1e-8
     stepsize_controller: dfx.AbstractStepSizeController | None = None
-    dt0: float | None = None
+    dt0: RealScalar | None = None
     max_steps: int = eqx.field(static=True, default=16_384)
     adjoint: dfx.AbstractAdjoint | None = None
     fixed_steps: int | None = eqx.field(static=True, default=None)

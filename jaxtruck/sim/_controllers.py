@@ -10,25 +10,29 @@ import abc
 
 import diffrax as dfx
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._core import as_float as _f
+from .._types import AnyArray, Float, Inputs, RealScalar, State
 from ..model import I_VX, SL_ANGLES, SL_POS
 from ._paths import Path, SpeedProfile
 from ._signals import AbstractSignal, Constant, hermite as _hermite
+
+
+Gain = Float[AnyArray, "*batch"]  # a controller setting (a leading axis in a batch)
 
 
 class AbstractController(eqx.Module):
     """Produces the inputs from time, vehicle state and the controller's own state."""
 
     @abc.abstractmethod
-    def init(self, x0: jax.Array, params) -> jax.Array:
+    def init(self, x0: State, params) -> Float[AnyArray, " controller"]:
         """Initial controller state (shape `(n_z,)`, possibly `(0,)`)."""
 
     @abc.abstractmethod
-    def __call__(self, t, x, z, params) -> tuple[jax.Array, jax.Array]:
+    def __call__(self, t: RealScalar, x: State, z: Float[AnyArray, " controller"], params
+                 ) -> tuple[Inputs, Float[AnyArray, " controller"]]:
         """(inputs `(3,)`, dz/dt `(n_z,)`)."""
 
 
@@ -49,10 +53,10 @@ class PISlip(eqx.Module):
     kappa_max = 0.15, integral_max = 1.5 m (K_i integral_max = kappa_max).
     """
 
-    kp: jax.Array = eqx.field(converter=_f, default=0.1)  # [1/(m/s)]
-    ki: jax.Array = eqx.field(converter=_f, default=0.1)  # [1/m]
-    kappa_max: jax.Array = eqx.field(converter=_f, default=0.15)  # [-]
-    integral_max: jax.Array = eqx.field(converter=_f, default=1.5)  # [m]
+    kp: Gain = eqx.field(converter=_f, default=0.1)  # [1/(m/s)]
+    ki: Gain = eqx.field(converter=_f, default=0.1)  # [1/m]
+    kappa_max: Gain = eqx.field(converter=_f, default=0.15)  # [-]
+    integral_max: Gain = eqx.field(converter=_f, default=1.5)  # [m]
 
     def __call__(self, error, integral):
         """(kappa [-], dI/dt [m/s]) for the speed `error` [m/s] and the `integral` [m]."""
@@ -84,13 +88,13 @@ class PurePursuit(eqx.Module):
     (34 deg), rate_max = 0.5 rad/s, tau = 0.1 s.
     """
 
-    L_min: jax.Array = eqx.field(converter=_f, default=6.0)  # [m]
-    k_v: jax.Array = eqx.field(converter=_f, default=0.6)  # [s]
-    understeer: jax.Array = eqx.field(converter=_f, default=0.011)  # [rad/(m/s^2)]
-    preview: jax.Array = eqx.field(converter=_f, default=0.5)  # [s]
-    delta_max: jax.Array = eqx.field(converter=_f, default=0.6)  # [rad]
-    rate_max: jax.Array = eqx.field(converter=_f, default=0.5)  # [rad/s]
-    tau: jax.Array = eqx.field(converter=_f, default=0.1)  # [s]
+    L_min: Gain = eqx.field(converter=_f, default=6.0)  # [m]
+    k_v: Gain = eqx.field(converter=_f, default=0.6)  # [s]
+    understeer: Gain = eqx.field(converter=_f, default=0.011)  # [rad/(m/s^2)]
+    preview: Gain = eqx.field(converter=_f, default=0.5)  # [s]
+    delta_max: Gain = eqx.field(converter=_f, default=0.6)  # [rad]
+    rate_max: Gain = eqx.field(converter=_f, default=0.5)  # [rad/s]
+    tau: Gain = eqx.field(converter=_f, default=0.1)  # [s]
 
     def command(self, path, px, py, yaw, speed, wheelbase):
         """(delta_cmd [rad], arc length of the reference point [m], its lateral offset [m])."""
@@ -214,10 +218,10 @@ class SpeedLimited(AbstractController):
     brake request for a loaded truck), accel_max = 0.5 m/s^2."""
 
     follower: PathFollower
-    limit: jax.Array = eqx.field(converter=_f)  # [m/s]
-    tau: jax.Array = eqx.field(converter=_f, default=1.0)  # [s]
-    decel_max: jax.Array = eqx.field(converter=_f, default=1.5)  # [m/s^2]
-    accel_max: jax.Array = eqx.field(converter=_f, default=0.5)  # [m/s^2]
+    limit: Gain = eqx.field(converter=_f)  # [m/s]
+    tau: Gain = eqx.field(converter=_f, default=1.0)  # [s]
+    decel_max: Gain = eqx.field(converter=_f, default=1.5)  # [m/s^2]
+    accel_max: Gain = eqx.field(converter=_f, default=0.5)  # [m/s^2]
 
     def init(self, x0, params):
         return jnp.concatenate([self.follower.init(x0, params),
@@ -234,7 +238,7 @@ class Resumed(AbstractController):
     a run from a given instant, e.g. at each re-planning step of `adaptation.adapt`)."""
 
     controller: AbstractController
-    z0: jax.Array
+    z0: Float[AnyArray, " controller"]
 
     def init(self, x0, params):
         return jnp.asarray(self.z0, x0.dtype)

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._types import AnyArray, Float
 from . import _routes
 
 
@@ -85,12 +86,12 @@ class Path(eqx.Module):
     """A reference path on a fine arc-length grid. Arrays over the grid: `s` [m], `x`, `y` [m],
     `heading` [rad], `curvature` [1/m]; `lane_width` [m]."""
 
-    s: jax.Array
-    x: jax.Array
-    y: jax.Array
-    heading: jax.Array
-    curvature: jax.Array
-    _curvature_end: jax.Array  # curvature at the end of each cell (jumps at segment joins)
+    s: Float[AnyArray, " grid"]
+    x: Float[AnyArray, " grid"]
+    y: Float[AnyArray, " grid"]
+    heading: Float[AnyArray, " grid"]
+    curvature: Float[AnyArray, " grid"]
+    _curvature_end: Float[AnyArray, " grid"]  # curvature at the end of each cell (jumps at joins)
     lane_width: float = eqx.field(static=True, default=3.5)
 
     @classmethod
@@ -211,8 +212,8 @@ class SpeedProfile(eqx.Module):
     the stored inputs exactly replayable); a linear ramp between two knots becomes an S-curve
     with 1.5 times the mean acceleration at its middle."""
 
-    s: jax.Array
-    v: jax.Array
+    s: Float[AnyArray, " knots"]
+    v: Float[AnyArray, " knots"]
 
     def __call__(self, s):
         i = jnp.clip(jnp.searchsorted(self.s, s, side="right") - 1, 0, self.s.shape[0] - 2)

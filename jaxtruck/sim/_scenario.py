@@ -15,11 +15,11 @@ import numbers
 from collections.abc import Callable
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._core import as_float
+from .._types import AnyArray, Float, State
 from ..model import SL_ANGLES, SL_POS, straight_running
 from ._controllers import AbstractController
 from ._paths import Path
@@ -40,7 +40,7 @@ class Scenario(eqx.Module):
 
     name: str = eqx.field(static=True)
     duration: float = eqx.field(static=True)
-    speed: jax.Array = eqx.field(converter=as_float)
+    speed: Float[AnyArray, "*batch"] = eqx.field(converter=as_float)
     controller: AbstractController
     dt_save: float = eqx.field(static=True, default=0.01)
     path: Path | None = None
@@ -53,10 +53,10 @@ class Scenario(eqx.Module):
         if not self.dt_save > 0:
             raise ScenarioError(f"scenario dt_save = {self.dt_save} [s] must be > 0")
 
-    def initial_state(self, params) -> jax.Array:
+    def initial_state(self, params) -> State:
         """The flat initial state: straight running at `speed` (`straight_running`), moved to
         `start`."""
-        x = straight_running(params, self.speed)
+        x = jnp.asarray(straight_running(params, self.speed))
         if self.start == (0.0, 0.0, 0.0):
             return x
         x0, y0, heading = self.start
@@ -73,7 +73,7 @@ class Scenario(eqx.Module):
         metres beyond it, for the look-ahead); None without a path. Host-side (concrete)."""
         return None if self.path is None else self.path.length - TAIL
 
-    def save_times(self) -> np.ndarray:
+    def save_times(self) -> Float[np.ndarray, " time"]:
         """Output times [s], from 0 to `duration` every `dt_save`."""
         n = int(round(self.duration / self.dt_save)) + 1
         return np.linspace(0.0, self.duration, n)

@@ -5,10 +5,10 @@ import abc
 
 import diffrax as dfx
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 
 from .._core import as_float as _f
+from .._types import AnyArray, Float, RealScalar
 
 
 # ---------------------------------------------------------------- signals of time
@@ -16,13 +16,13 @@ class AbstractSignal(eqx.Module):
     """A scalar function of time, for open-loop inputs and speed targets."""
 
     @abc.abstractmethod
-    def __call__(self, t) -> jax.Array: ...
+    def __call__(self, t: RealScalar) -> Float[AnyArray, "*batch"]: ...
 
 
 class Constant(AbstractSignal):
     """A constant signal."""
 
-    value: jax.Array = eqx.field(converter=_f)
+    value: Float[AnyArray, "*batch"] = eqx.field(converter=_f)
 
     def __call__(self, t):
         return self.value + 0.0 * t
@@ -32,9 +32,9 @@ class Ramp(AbstractSignal):
     """`value * clip((t - t_start) / duration, 0, 1)`: 0 before `t_start`, rising linearly to
     `value` over `duration` [s], then held."""
 
-    value: jax.Array = eqx.field(converter=_f)
-    duration: jax.Array = eqx.field(converter=_f)
-    t_start: jax.Array = eqx.field(converter=_f, default=0.0)
+    value: Float[AnyArray, "*batch"] = eqx.field(converter=_f)
+    duration: Float[AnyArray, "*batch"] = eqx.field(converter=_f)
+    t_start: Float[AnyArray, "*batch"] = eqx.field(converter=_f, default=0.0)
 
     def __call__(self, t):
         return self.value * jnp.clip((t - self.t_start) / self.duration, 0.0, 1.0)
@@ -43,9 +43,9 @@ class Ramp(AbstractSignal):
 class Sine(AbstractSignal):
     """`amplitude * sin(2 pi frequency (t - t_start))` after `t_start`, 0 before."""
 
-    amplitude: jax.Array = eqx.field(converter=_f)
-    frequency: jax.Array = eqx.field(converter=_f)  # [Hz]
-    t_start: jax.Array = eqx.field(converter=_f, default=0.0)
+    amplitude: Float[AnyArray, "*batch"] = eqx.field(converter=_f)
+    frequency: Float[AnyArray, "*batch"] = eqx.field(converter=_f)  # [Hz]
+    t_start: Float[AnyArray, "*batch"] = eqx.field(converter=_f, default=0.0)
 
     def __call__(self, t):
         phase = 2 * jnp.pi * self.frequency * (t - self.t_start)

@@ -1,6 +1,8 @@
 """`simulate`: the one place where model, controller and scenario are composed into a Diffrax
 solve, and the `Trajectory` it returns."""
 
+from typing import Any
+
 import diffrax as dfx
 import equinox as eqx
 import jax
@@ -8,6 +10,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
+from .._types import (
+    AnyArray,
+    Bool,
+    Float,
+    FloatLike,
+    Inputs,
+    Int,
+    RealScalar,
+    State,
+    StateLike,
+)
 from ..model import (
     INPUT_NAMES,
     SL_ANGLES,
@@ -36,12 +49,12 @@ class PathOutputs(eqx.Module):
       edge [m] (the lane is the path +- lane_width / 2); < 0 is a lane departure.
     """
 
-    s: jax.Array
-    lateral: jax.Array
-    lane_margin: jax.Array
+    s: Float[AnyArray, "*time"]
+    lateral: Float[AnyArray, "*time 2"]
+    lane_margin: Float[AnyArray, "*time 2"]
 
 
-def path_outputs(path: Path, x: jax.Array, params: TruckParams) -> PathOutputs:
+def path_outputs(path: Path, x: State, params: TruckParams) -> PathOutputs:
     """`PathOutputs` of one flat state."""
     yaw = x[SL_ANGLES][2::3]
     x_G = jnp.stack([params.tractor.x_G, params.trailer.x_G])
@@ -70,21 +83,21 @@ class Trajectory(eqx.Module):
       `num_rejected_steps` the solver statistics.
     """
 
-    t: jax.Array
-    x: jax.Array
-    z: jax.Array
-    u: jax.Array
-    u_rate: jax.Array | None
+    t: Float[AnyArray, "*batch time"]
+    x: Float[AnyArray, "*batch time states"]
+    z: Float[AnyArray, "*batch time controller"]
+    u: Float[AnyArray, "*batch time 3"]
+    u_rate: Float[AnyArray, "*batch time 3"] | None
     outputs: Outputs | None
     path: PathOutputs | None
     result: dfx.RESULTS
-    num_steps: jax.Array
-    num_accepted_steps: jax.Array
-    num_rejected_steps: jax.Array
+    num_steps: Int[AnyArray, "*batch"]
+    num_accepted_steps: Int[AnyArray, "*batch"]
+    num_rejected_steps: Int[AnyArray, "*batch"]
     state_names: tuple[str, ...] = eqx.field(static=True)
 
     @property
-    def success(self) -> jax.Array:
+    def success(self) -> Bool[AnyArray, "*batch"]:
         """True where the solve succeeded and every saved state is finite."""
         ok = self.result == dfx.RESULTS.successful
         return ok & jnp.all(jnp.isfinite(self.x), axis=(-2, -1))
@@ -93,7 +106,7 @@ class Trajectory(eqx.Module):
         """The states as a `TruckState` (arrays over time)."""
         return TruckState.unravel(self.x)
 
-    def state(self, name: str) -> jax.Array:
+    def state(self, name: str) -> Float[AnyArray, "*batch time"]:
         """The time series of the state called `name`."""
         return self.x[..., self.state_names.index(name)]
 
@@ -108,21 +121,23 @@ class ClosedLoop(eqx.Module):
     controller: AbstractController
     n: int = eqx.field(static=True)
 
-    def initial(self, x0, params) -> jax.Array:
+    def initial(self, x0: State, params: TruckParams) -> Float[AnyArray, " y"]:
         """y(0) = (x0, the controller's initial state)."""
         return jnp.concatenate([x0, self.controller.init(x0, params)])
 
-    def inputs(self, t, y, params) -> jax.Array:
+    def inputs(self, t: RealScalar, y: Float[AnyArray, " y"], params: TruckParams) -> Inputs:
         """u(t, x, z) `(delta_f, kappa_left, kappa_right)`."""
         return self.controller(t, y[:self.n], y[self.n:], params)[0]
 
-    def field(self, t, y, params) -> jax.Array:
+    def field(self, t: RealScalar, y: Float[AnyArray, " y"], params: TruckParams
+              ) -> Float[AnyArray, " y"]:
         """y' of the composed system."""
         x, z = y[:self.n], y[self.n:]
         u, dz = self.controller(t, x, z, params)
         return jnp.concatenate([self.model.vector_field(t, x, u, params), dz])
 
-    def implicit_form(self, t, y, params) -> tuple[jax.Array, jax.Array]:
+    def implicit_form(self, t: RealScalar, y: Float[AnyArray, " y"], params: TruckParams
+                      ) -> tuple[Float[AnyArray, "y y"], Float[AnyArray, " y"]]:
         """(M, f) with M y' = f: the model's implicit form, and z' = g(t, x, z) (identity rows)
         for the controller states; M = dF/dy'."""
         x, z = y[:self.n], y[self.n:]
@@ -133,7 +148,8 @@ class ClosedLoop(eqx.Module):
                        [jnp.zeros((nz, self.n), y.dtype), jnp.eye(nz, dtype=y.dtype)]])
         return M, jnp.concatenate([f, dz])
 
-    def residual(self, t, y, ydot, params) -> jax.Array:
+    def residual(self, t: RealScalar, y: Float[AnyArray, " y"], ydot: Float[AnyArray, " y"],
+                 params: TruckParams) -> Float[AnyArray, " y"]:
         """F(t, y, y', p) = M y' - f: zero exactly when y' = `field(t, y, p)`."""
         M, f = self.implicit_form(t, y, params)
         return M @ ydot - f
@@ -141,7 +157,7 @@ class ClosedLoop(eqx.Module):
 
 @eqx.filter_jit
 def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, throw,
-           with_outputs):
+           with_outputs) -> tuple[Any, ...]:
     x0 = scenario.initial_state(params) if x0 is None else x0
     ts = jnp.asarray(scenario.save_times() if ts is None else ts, dtype=x0.dtype)
     n = x0.shape[0]
@@ -155,10 +171,12 @@ def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, thro
             args=params, saveat=dfx.SaveAt(ts=ts), stepsize_controller=solve.controller,
             max_steps=solve.max_steps, adjoint=solve.resolved_adjoint, throw=throw)
         sol_ts, ys, result, stats = sol.ts, sol.ys, sol.result, sol.stats
+        assert sol_ts is not None and ys is not None  # (saved at ts)
     else:
         # RK4 steps in a lax.scan; ts are read on the step grid t0 + k dt0 (nearest step,
         # clipped to the last), so they must lie on it
         dt0, fixed_steps = solve.dt0, solve.fixed_steps
+        assert dt0 is not None  # (SolveConfig: fixed_steps needs dt0)
         every = rk4_scan(field, y0, ts[0], dt0, fixed_steps, params)
         k = jnp.clip(jnp.round((ts - ts[0]) / dt0), 0, fixed_steps).astype(jnp.int32)
         # (a non-finite state is reported by `Trajectory.success` and the ensemble status)
@@ -182,7 +200,7 @@ def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, thro
     return sol_ts, xs, zs, us, u_rate, outs, path_outs, result, stats
 
 
-def check_fixed_steps(ts, dt0: float, fixed_steps: int) -> None:
+def check_fixed_steps(ts: FloatLike, dt0: RealScalar, fixed_steps: int) -> None:
     """Raise `ValueError` unless the save times `ts` [s] (any leading batch axes) lie on the
     step grid ts[0] + k dt0, k = 0 ... fixed_steps, of `simulate(..., fixed_steps=...)`.
     Traced `ts` are not checked (they cannot be read while tracing)."""
@@ -206,13 +224,13 @@ def check_fixed_steps(ts, dt0: float, fixed_steps: int) -> None:
 
 
 def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
-             solve: SolveConfig | None = None, x0: jax.Array | None = None,
-             controller: AbstractController | None = None, ts=None, throw: bool = True,
-             validate: bool = True, outputs: bool = True,
-             solver: dfx.AbstractSolver | None = None, rtol: float | None = None,
-             atol: float | None = None,
+             solve: SolveConfig | None = None, x0: StateLike | None = None,
+             controller: AbstractController | None = None, ts: FloatLike | None = None,
+             throw: bool = True, validate: bool = True, outputs: bool = True,
+             solver: dfx.AbstractSolver | None = None, rtol: RealScalar | None = None,
+             atol: RealScalar | None = None,
              stepsize_controller: dfx.AbstractStepSizeController | None = None,
-             dt0: float | None = None, max_steps: int | None = None,
+             dt0: RealScalar | None = None, max_steps: int | None = None,
              adjoint: dfx.AbstractAdjoint | None = None,
              fixed_steps: int | None = None) -> Trajectory:
     """Simulate `scenario` with `model` and `params`.
@@ -249,7 +267,7 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
         solve = solve.replace(**given)
     if validate:
         params.validate()
-    if solve.fixed_steps is not None:
+    if solve.fixed_steps is not None and solve.dt0 is not None:
         check_fixed_steps(scenario.save_times() if ts is None else ts, solve.dt0,
                           solve.fixed_steps)
     controller = scenario.controller if controller is None else controller

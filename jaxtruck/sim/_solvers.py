@@ -1,4 +1,4 @@
-"""Fixed-step solvers for ensembles (issue 8): the classical fourth-order Runge-Kutta method
+"""Fixed-step solvers for ensembles: the classical fourth-order Runge-Kutta method
 as a Diffrax explicit Runge-Kutta solver, pure data on `diffrax.AbstractERK` like Diffrax's
 own solvers.
 

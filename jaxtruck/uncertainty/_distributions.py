@@ -29,31 +29,41 @@ import numpy as np
 
 from .._core import is_concrete as _concrete
 from .._errors import InputError
+from .._types import AnyArray, Float, Key
 from ..model import ParameterError, TruckParams
 
 
 def _names(params: TruckParams, names) -> tuple[str, ...]:
-    names = (names,) if isinstance(names, str) else tuple(names)
-    if not names:
-        raise ParameterError("a distribution needs at least one parameter name")
-    if len(set(names)) != len(names):
-        raise ParameterError(f"a distribution names a parameter twice: {names}")
-    for n in names:
-        params.get(n)  # raises ParameterError naming the known parameters
-    return names
+    return params.checked_names(names, "a distribution")
 
 
-def _vector(value, names, what, params, dtype) -> jax.Array:
+def _vector(value, names, what, params, dtype) -> Float[AnyArray, " params"]:
     v = jnp.asarray(value, dtype)
     v = jnp.broadcast_to(v, (len(names),)) if v.ndim == 0 else v
     if v.shape != (len(names),):
         raise ParameterError(f"{what} must have one entry per parameter {names}, got shape "
                              f"{v.shape}")
-    if not isinstance(v, jax.core.Tracer) and not np.all(np.isfinite(np.asarray(v))):
+    if _concrete(v) and not np.all(np.isfinite(np.asarray(v))):
         bad = [f"{n} [{params.unit_of(n)}]" for n, x in zip(names, np.asarray(v))
                if not np.isfinite(x)]
         raise ParameterError(f"{what} is not finite for {', '.join(bad)}")
     return v
+
+
+def _centre_and_spread(params: TruckParams, names, centre, spread, what: str,
+                       labels: tuple[str, str]):
+    """`(names, centre, spread)` of a two-parameter family, checked: one finite entry per
+    parameter each, the spread > 0 (a parameter known exactly is left out of `names`)."""
+    names = _names(params, names)
+    dtype = params.values(names).dtype
+    c = _vector(centre, names, f"{what}: {labels[0]}", params, dtype)
+    s = _vector(spread, names, f"{what}: {labels[1]}", params, dtype)
+    if _concrete(s) and not np.all(np.asarray(s) > 0):
+        bad = [f"{n} = {v} [{params.unit_of(n) if labels[1] == 'std' else '-'}]"
+               for n, v in zip(names, np.asarray(s)) if not v > 0]
+        raise ParameterError(f"{what}: {labels[1]} must be > 0 (leave a parameter known exactly "
+                             f"out of names): {', '.join(bad)}")
+    return names, c, s
 
 
 class AbstractDistribution(eqx.Module):
@@ -63,15 +73,15 @@ class AbstractDistribution(eqx.Module):
     names: eqx.AbstractVar[tuple[str, ...]]
 
     @abc.abstractmethod
-    def sample_values(self, key: jax.Array, n: int) -> jax.Array:
+    def sample_values(self, key: Key, n: int) -> Float[AnyArray, "n params"]:
         """`(n, P)` draws of the parameter values (SI units, columns in `names` order)."""
 
     @abc.abstractmethod
-    def mean(self) -> jax.Array:
+    def mean(self) -> Float[AnyArray, " params"]:
         """`(P,)` the mean of the values."""
 
     @abc.abstractmethod
-    def covariance(self) -> jax.Array:
+    def covariance(self) -> Float[AnyArray, "params params"]:
         """`(P, P)` the covariance of the values."""
 
     @property
@@ -79,17 +89,17 @@ class AbstractDistribution(eqx.Module):
     def kurtosis(self) -> float:
         """The marginal kurtosis E[(x - mu)^4] / var^2 (3 normal, 1.8 uniform)."""
 
-    def params_of(self, values: jax.Array) -> TruckParams:
+    def params_of(self, values: Float[AnyArray, " params"]) -> TruckParams:
         """`params` with `names` set to `values` `(P,)` (traceable)."""
         return self.params.with_values(self.names, values)
 
-    def sample(self, key: jax.Array, n: int) -> TruckParams:
+    def sample(self, key: Key, n: int) -> TruckParams:
         """`n` parameter sets: a `TruckParams` whose every leaf has a leading axis of size n."""
         values = self.sample_values(key, n)
         return jax.vmap(self.params_of)(values)
 
     @property
-    def nominal(self) -> jax.Array:
+    def nominal(self) -> Float[AnyArray, " params"]:
         """`(P,)` the values of `names` in `params`."""
         return self.params.values(self.names)
 
@@ -100,8 +110,8 @@ class Uniform(AbstractDistribution):
 
     params: TruckParams
     names: tuple[str, ...] = eqx.field(static=True)
-    low: jax.Array
-    high: jax.Array
+    low: Float[AnyArray, " params"]
+    high: Float[AnyArray, " params"]
 
     def __init__(self, params: TruckParams, names: Sequence[str], low, high):
         self.params = params
@@ -147,7 +157,7 @@ class Uniform(AbstractDistribution):
     def kurtosis(self) -> float:
         return 1.8
 
-    def bounds(self) -> tuple[jax.Array, jax.Array]:
+    def bounds(self) -> tuple[Float[AnyArray, " params"], Float[AnyArray, " params"]]:
         """`(low, high)`, each `(P,)`."""
         return self.low, self.high
 
@@ -157,20 +167,13 @@ class Normal(AbstractDistribution):
 
     params: TruckParams
     names: tuple[str, ...] = eqx.field(static=True)
-    loc: jax.Array
-    scale: jax.Array
+    loc: Float[AnyArray, " params"]
+    scale: Float[AnyArray, " params"]
 
     def __init__(self, params: TruckParams, names: Sequence[str], mean, std):
         self.params = params
-        self.names = _names(params, names)
-        dtype = params.values(self.names).dtype
-        self.loc = _vector(mean, self.names, "Normal: mean", params, dtype)
-        self.scale = _vector(std, self.names, "Normal: std", params, dtype)
-        if _concrete(self.scale) and not np.all(np.asarray(self.scale) > 0):
-            bad = [f"{n} = {s} [{params.unit_of(n)}]" for n, s in
-                   zip(self.names, np.asarray(self.scale)) if not s > 0]
-            raise ParameterError(f"Normal: std must be > 0 (leave a parameter known exactly out "
-                                 f"of names): {', '.join(bad)}")
+        self.names, self.loc, self.scale = _centre_and_spread(params, names, mean, std, "Normal",
+                                                              ("mean", "std"))
 
     @classmethod
     def relative(cls, params: TruckParams, names: Sequence[str], rel_std) -> "Normal":
@@ -199,18 +202,13 @@ class LogNormal(AbstractDistribution):
 
     params: TruckParams
     names: tuple[str, ...] = eqx.field(static=True)
-    log_mean: jax.Array
-    log_std: jax.Array
+    log_mean: Float[AnyArray, " params"]
+    log_std: Float[AnyArray, " params"]
 
     def __init__(self, params: TruckParams, names: Sequence[str], log_mean, log_std):
         self.params = params
-        self.names = _names(params, names)
-        dtype = params.values(self.names).dtype
-        self.log_mean = _vector(log_mean, self.names, "LogNormal: log_mean", params, dtype)
-        self.log_std = _vector(log_std, self.names, "LogNormal: log_std", params, dtype)
-        if _concrete(self.log_std) and not np.all(np.asarray(self.log_std) > 0):
-            bad = [n for n, s in zip(self.names, np.asarray(self.log_std)) if not s > 0]
-            raise ParameterError(f"LogNormal: log_std [-] must be > 0 for {', '.join(bad)}")
+        self.names, self.log_mean, self.log_std = _centre_and_spread(
+            params, names, log_mean, log_std, "LogNormal", ("log_mean", "log_std"))
 
     @classmethod
     def relative(cls, params: TruckParams, names: Sequence[str], cv) -> "LogNormal":
@@ -250,8 +248,8 @@ class MultivariateNormal(AbstractDistribution):
 
     params: TruckParams
     names: tuple[str, ...] = eqx.field(static=True)
-    loc: jax.Array
-    cov: jax.Array
+    loc: Float[AnyArray, " params"]
+    cov: Float[AnyArray, "params params"]
 
     def __init__(self, params: TruckParams, names: Sequence[str], mean, cov):
         self.params = params
@@ -301,7 +299,7 @@ def sigma_points(dist: AbstractDistribution, kappa: float | None = None):
     """
     mu, cov = dist.mean(), dist.covariance()
     P = mu.shape[0]
-    kappa = dist.kurtosis - P if kappa is None else kappa
+    kappa = float(dist.kurtosis - P) if kappa is None else kappa
     if not P + kappa > 0:
         raise InputError(f"sigma_points: P + kappa must be > 0, got P = {P}, kappa = {kappa}")
     L = jnp.linalg.cholesky(cov) * math.sqrt(P + kappa)

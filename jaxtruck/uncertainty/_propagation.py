@@ -14,7 +14,7 @@ Risks are functions `risk(trajectory, params) -> scalar` of one window's predict
 unit's CoG from the path [m]). Every result is per window (`windows`, default all).
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import diffrax as dfx
 import equinox as eqx
@@ -24,6 +24,7 @@ import numpy as np
 import optax
 
 from .._errors import InputError
+from .._types import AnyArray, Float, Int, Key
 from ..sim import Path, SolveConfig, Trajectory
 from ..sim._config import solve_config
 from ._distributions import AbstractDistribution, Uniform, sigma_points
@@ -36,7 +37,7 @@ class PeakRoll(eqx.Module):
 
     unit: str = eqx.field(static=True, default="s")
 
-    def __call__(self, traj: Trajectory, params) -> jax.Array:
+    def __call__(self, traj: Trajectory, params) -> Float[AnyArray, ""]:
         return jnp.max(jnp.abs(traj.state(f"roll_{self.unit}")))
 
 
@@ -46,7 +47,7 @@ class PeakLateral(eqx.Module):
     path: Path
     unit: str = eqx.field(static=True, default="s")
 
-    def __call__(self, traj: Trajectory, params) -> jax.Array:
+    def __call__(self, traj: Trajectory, params) -> Float[AnyArray, ""]:
         _, lat = jax.vmap(self.path.project)(traj.state(f"x_{self.unit}"),
                                              traj.state(f"y_{self.unit}"))
         return jnp.max(jnp.abs(lat))
@@ -65,15 +66,15 @@ class Propagation(eqx.Module):
     - `method`: "monte-carlo", "linearised" or "unscented"; `runs`: rollouts per window.
     """
 
-    windows: np.ndarray
-    t: np.ndarray
-    mean: np.ndarray | None
-    std: np.ndarray | None
-    cov: np.ndarray | None
-    risk_mean: np.ndarray
-    risk_std: np.ndarray
-    risk_samples: np.ndarray | None
-    failed: np.ndarray
+    windows: Int[np.ndarray, " windows"]
+    t: Float[np.ndarray, " time"]
+    mean: Float[np.ndarray, "windows time states"] | None
+    std: Float[np.ndarray, "windows time states"] | None
+    cov: Float[np.ndarray, "windows time states states"] | None
+    risk_mean: Float[np.ndarray, " windows"]
+    risk_std: Float[np.ndarray, " windows"]
+    risk_samples: Float[np.ndarray, "windows samples"] | None
+    failed: Int[np.ndarray, " windows"]
     method: str = eqx.field(static=True)
     runs: int = eqx.field(static=True)
 
@@ -84,7 +85,7 @@ def _forward(solve: SolveConfig) -> SolveConfig:
 
 
 class _StatesAndRisk(eqx.Module):
-    risk: eqx.Module
+    risk: Callable
     states: bool = eqx.field(static=True, default=True)
 
     def __call__(self, traj, params):
@@ -100,7 +101,7 @@ def _run(protocol, dist, risk, w, theta, states=True, **kwargs):
 
 
 def monte_carlo(protocol: Protocol, dist: AbstractDistribution, risk, *, n: int = 10_000,
-                key: jax.Array | None = None, seed: int = 0, windows=None,
+                key: Key | None = None, seed: int = 0, windows=None,
                 chunk_size: int = 512, progress: bool = False, devices: Sequence | None = None,
                 states: bool = True, solve: SolveConfig | None = None,
                 **legacy) -> Propagation:
@@ -199,11 +200,11 @@ class WorstCase(eqx.Module):
       every iteration; `starts` `(starts, P)` the starting values (the first is the nominal).
     """
 
-    windows: np.ndarray
-    values: np.ndarray
-    risk: np.ndarray
-    history: np.ndarray
-    starts: np.ndarray
+    windows: Int[np.ndarray, " windows"]
+    values: Float[np.ndarray, "windows params"]
+    risk: Float[np.ndarray, " windows"]
+    history: Float[np.ndarray, "windows steps starts"]
+    starts: Float[np.ndarray, "starts params"]
     names: tuple[str, ...] = eqx.field(static=True)
 
 
@@ -225,7 +226,7 @@ def _ascent(protocol, names, risk, w, mid, half, u0, learning_rate, steps, solve
             better = ok & (r > best_r)
             best_r, best_u = jnp.where(better, r, best_r), jnp.where(better, u, best_u)
             upd, new_state = optimiser.update(-jnp.where(ok, g, 0.0), state, u)
-            new_u = jnp.clip(optax.apply_updates(u, upd), -1.0, 1.0)  # projection onto the box
+            new_u = jnp.clip(jnp.asarray(optax.apply_updates(u, upd)), -1.0, 1.0)  # projection
             # a failed solve: stay, with the optimiser's state as it was, and halve the step
             # by shrinking the update towards the last good point (next iteration)
             u = jnp.where(ok, new_u, u + 0.5 * (best_u - u))
@@ -248,7 +249,7 @@ def _ascent(protocol, names, risk, w, mid, half, u0, learning_rate, steps, solve
 
 
 def worst_case(protocol: Protocol, box: Uniform, risk, *, windows=None, starts: int = 8,
-               steps: int = 25, learning_rate: float = 0.1, key: jax.Array | None = None,
+               steps: int = 25, learning_rate: float = 0.1, key: Key | None = None,
                seed: int = 1, solve: SolveConfig | None = None, **legacy) -> WorstCase:
     """Maximise `risk` over the box `box.bounds()` by projected gradient ascent.
 

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
+from .._types import AnyArray, Float, FloatLike, Int, Key
 from ..model import ROLL_LIMIT_DEG, TractorSemitrailer, TruckParams
 from ..sim import InputReplay, Scenario, SolveConfig, Trajectory, simulate
 from ..sim._config import solve_config
@@ -39,14 +40,14 @@ class Protocol(eqx.Module):
     params: TruckParams
     run: Trajectory
     replay: InputReplay
-    t0: jax.Array
-    x0: jax.Array
-    ts: jax.Array
+    t0: Float[AnyArray, " windows"]
+    x0: Float[AnyArray, "windows states"]
+    ts: Float[AnyArray, "windows time"]
     reinit: float = eqx.field(static=True)
     horizon: float = eqx.field(static=True)
 
     @property
-    def t(self) -> jax.Array:
+    def t(self) -> Float[AnyArray, " time"]:
         """`(T,)` [s] time since the window start."""
         return self.ts[0] - self.t0[0]
 
@@ -54,7 +55,7 @@ class Protocol(eqx.Module):
     def state_names(self) -> tuple[str, ...]:
         return self.run.state_names
 
-    def windows(self, windows=None) -> np.ndarray:
+    def windows(self, windows=None) -> Int[np.ndarray, " windows"]:
         """`windows` (indices, negative from the end; default all) as checked indices."""
         W = self.t0.shape[0]
         w = np.arange(W) if windows is None else np.atleast_1d(np.asarray(windows, int))
@@ -152,25 +153,25 @@ class Prediction(eqx.Module):
       successful samples.
     """
 
-    t0: np.ndarray
-    t: np.ndarray
-    x: np.ndarray
-    nominal: np.ndarray
-    status: np.ndarray
-    nominal_status: np.ndarray
-    values: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-    q: np.ndarray
+    t0: Float[np.ndarray, " windows"]
+    t: Float[np.ndarray, " time"]
+    x: Float[np.ndarray, "windows samples time states"]
+    nominal: Float[np.ndarray, "windows time states"]
+    status: Int[np.ndarray, "windows samples"]
+    nominal_status: Int[np.ndarray, " windows"]
+    values: Float[np.ndarray, "samples params"]
+    lower: Float[np.ndarray, "windows time states"]
+    upper: Float[np.ndarray, "windows time states"]
+    q: Float[np.ndarray, "quantiles windows time states"]
     names: tuple[str, ...] = eqx.field(static=True)
     state_names: tuple[str, ...] = eqx.field(static=True)
     quantiles: tuple[float, ...] = eqx.field(static=True)
 
-    def state(self, name: str) -> np.ndarray:
+    def state(self, name: str) -> Float[np.ndarray, "windows samples time"]:
         """`(W, N, T)` the predictions of the state `name`."""
         return self.x[..., self.state_names.index(name)]
 
-    def spread(self, name: str) -> np.ndarray:
+    def spread(self, name: str) -> Float[np.ndarray, "windows time"]:
         """`(W, T)` upper - lower of the state `name`."""
         i = self.state_names.index(name)
         return self.upper[..., i] - self.lower[..., i]
@@ -203,7 +204,7 @@ class Prediction(eqx.Module):
         return out
 
 
-def _states(traj: Trajectory, params) -> jax.Array:
+def _states(traj: Trajectory, params) -> Float[AnyArray, "time states"]:
     return traj.x
 
 
@@ -225,7 +226,7 @@ def envelopes(x: np.ndarray, quantiles: Sequence[float], ok: np.ndarray | None =
 
 
 def predict(protocol: Protocol, distribution: AbstractDistribution, *, n: int = 100,
-            key: jax.Array | None = None, seed: int = 0, values: jax.Array | None = None,
+            key: Key | None = None, seed: int = 0, values: FloatLike | None = None,
             quantiles: Sequence[float] = (0.05, 0.5, 0.95), chunk_size: int = 512,
             progress: bool = False, devices: Sequence | None = None,
             solve: SolveConfig | None = None, **legacy) -> Prediction:

@@ -19,7 +19,7 @@ The paper's re-initialised horizon predictions, built on `rollout`, are in `_pro
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import diffrax as dfx
 import equinox as eqx
@@ -29,6 +29,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._errors import InputError
+from .._types import AnyArray, Bool, FloatLike, Int
 from ..model import TractorSemitrailer, TruckParams
 from ..sim import AbstractController, Scenario, SolveConfig, Trajectory, check_fixed_steps, simulate
 from ..sim._config import solve_config
@@ -48,11 +49,11 @@ class Ensemble(eqx.Module):
     """The result of `rollout`: `trajectory` (a `Trajectory`, or what `summary` returned, with a
     leading sample axis; NaN for failed samples) and `status` `(N,)` (codes of `STATUS`)."""
 
-    trajectory: object
-    status: jax.Array
+    trajectory: Any
+    status: Int[np.ndarray, " samples"] | Int[AnyArray, " samples"]
 
     @property
-    def success(self) -> jax.Array:
+    def success(self) -> Bool[np.ndarray, " samples"] | Bool[AnyArray, " samples"]:
         return self.status == 0
 
     def failures(self) -> dict[int, str]:
@@ -61,7 +62,7 @@ class Ensemble(eqx.Module):
         return {int(i): STATUS[int(s[i])] for i in np.flatnonzero(s)}
 
 
-def status_code(traj: Trajectory, valid=True) -> jax.Array:
+def status_code(traj: Trajectory, valid=True) -> Int[AnyArray, ""]:
     """The `STATUS` code of one solve (`valid`: whether its parameters were in range)."""
     valid = jnp.asarray(valid, bool)  # (~True is -2 for a Python bool)
     finite = jnp.all(jnp.isfinite(traj.x))
@@ -163,7 +164,7 @@ def _prepare(scenario, packing, packed, x0):
 
 
 @eqx.filter_jit
-def parameter_sets(params: TruckParams, names: Sequence[str], values: jax.Array) -> TruckParams:
+def parameter_sets(params: TruckParams, names: Sequence[str], values: FloatLike) -> TruckParams:
     """`params` with `names` set to each row of `values` `(N, P)`: a batch for `rollout`."""
     return jax.vmap(params.with_values, in_axes=(None, 0))(tuple(names), values)
 
@@ -213,7 +214,7 @@ class _Progress:
 
 
 def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
-            x0: jax.Array | None = None, ts: jax.Array | None = None,
+            x0: FloatLike | None = None, ts: FloatLike | None = None,
             controller: AbstractController | None = None,
             summary: Callable[[Trajectory, TruckParams], object] | None = None,
             chunk_size: int = 512, progress: bool = False, devices: Sequence | None = None,
@@ -259,16 +260,17 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
         raise InputError("rollout: every sample's parameters are out of range (non-finite, or "
                          "violating TruckParams.validate's rules); TruckParams.validate() on one "
                          "of them names the parameter")
-    x0 = np.broadcast_to(np.asarray(x0), (n,) + np.shape(x0)[-1:])
-    ts = scenario.save_times() if ts is None else ts
-    ts = np.broadcast_to(np.asarray(ts, x0.dtype), (n,) + np.shape(ts)[-1:])
-    if solve.fixed_steps is not None:  # (inside the batch ts are traced: checked here)
-        check_fixed_steps(ts, solve.dt0, solve.fixed_steps)
+    x0 = np.asarray(x0)
+    x0 = np.broadcast_to(x0, (n,) + x0.shape[-1:])
+    times = np.asarray(scenario.save_times() if ts is None else ts, x0.dtype)
+    times = np.broadcast_to(times, (n,) + times.shape[-1:])
+    if solve.fixed_steps is not None and solve.dt0 is not None:  # (traced inside the batch)
+        check_fixed_steps(times, solve.dt0, solve.fixed_steps)
 
     mesh = device_mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
-    batch = (packed, valid, x0, ts)
+    batch = (packed, valid, x0, times)
     bar = _Progress(n, progress)
     parts = []
     for start in range(0, n, chunk):
@@ -277,9 +279,9 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
         else:
             idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad with the last
             piece = jax.tree.map(lambda a: np.asarray(a)[idx], batch)
-        out = to_host(_batch(mesh, model, scenario, controller, packing,
-                             *put_sharded(piece, mesh), solve, outputs,
-                             summary))
+        packed_c, valid_c, x0_c, ts_c = put_sharded(piece, mesh)
+        out = to_host(_batch(mesh, model, scenario, controller, packing, packed_c, valid_c,
+                             x0_c, ts_c, solve, outputs, summary))
         parts.append(jax.tree.map(lambda a: a[:min(chunk, n - start)], out))
         bar(min(start + chunk, n))
     traj, status = (parts[0] if len(parts) == 1 else

@@ -35,10 +35,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
+from .._types import AnyArray, Float
 from ..model import (
     OUTPUT_UNITS,
     PAPER_PARAMETERS,
-    ParameterError,
     TractorSemitrailer,
     TruckParams,
     state_units,
@@ -79,10 +79,10 @@ class Sensitivities(eqx.Module):
     - `method`, `open_loop`: how they were computed.
     """
 
-    t: jax.Array
-    signals: jax.Array
-    values: jax.Array
-    raw: jax.Array
+    t: Float[AnyArray, " time"]
+    signals: Float[AnyArray, "time signals"]
+    values: Float[AnyArray, " params"]
+    raw: Float[AnyArray, "params time signals"]
     wrt: tuple[str, ...] = eqx.field(static=True)
     names: tuple[str, ...] = eqx.field(static=True)
     units: tuple[str, ...] = eqx.field(static=True)
@@ -90,16 +90,17 @@ class Sensitivities(eqx.Module):
     open_loop: bool = eqx.field(static=True)
 
     @property
-    def normalised(self) -> jax.Array:
+    def normalised(self) -> Float[AnyArray, "params time signals"]:
         v = self.values[:, None, None]
         return jnp.where(v == 0, 0.0, v * self.raw)
 
-    def series(self, signal: str, parameter: str, normalised: bool = True) -> jax.Array:
+    def series(self, signal: str, parameter: str, normalised: bool = True
+               ) -> Float[AnyArray, " time"]:
         """The `(T,)` sensitivity of `signal` to `parameter`."""
         s = self.normalised if normalised else self.raw
         return s[self.wrt.index(parameter), :, self.names.index(signal)]
 
-    def peak(self, normalised: bool = True) -> jax.Array:
+    def peak(self, normalised: bool = True) -> Float[AnyArray, "params signals"]:
         """`(P, m)` the peak over time of |sensitivity|."""
         return jnp.max(jnp.abs(self.normalised if normalised else self.raw), axis=1)
 
@@ -122,12 +123,8 @@ class Sensitivities(eqx.Module):
 def _parametrise(params: TruckParams, wrt: Sequence[str]):
     """(theta0, params_of(theta)): the values of `wrt` as a vector, and the parameter tree
     with them replaced."""
-    wrt = tuple(wrt)
-    if not wrt:
-        raise ParameterError("sensitivities: wrt names no parameter")
-    if len(set(wrt)) != len(wrt):
-        raise ParameterError(f"sensitivities: wrt names a parameter twice: {wrt}")
-    theta0 = params.values(wrt)  # raises ParameterError on a bad name
+    wrt = params.checked_names(wrt, "sensitivities: wrt")
+    theta0 = params.values(wrt)
     return theta0, lambda theta: params.with_values(wrt, theta)
 
 
@@ -145,6 +142,7 @@ def open_loop_driver(scenario: Scenario, params: TruckParams, model=None, *,
         raise InputError(f"scenario {scenario.name!r} has no path follower to open")
     model = TractorSemitrailer() if model is None else model
     traj = simulate(model, scenario, params, solve=solve)
+    assert traj.u_rate is not None  # (simulate with outputs)
     target = jax.vmap(lambda x: ctrl.target_speed(x, params))(traj.x)
     return SteerWithSpeedControl(steer=Sampled(traj.t, traj.u[:, 0], traj.u_rate[:, 0]),
                                  target=Sampled(traj.t, target), pi=ctrl.pi)
@@ -247,7 +245,7 @@ def _ode(model, scenario, controller, params, wrt, solve):
                           stepsize_controller=dfx.PIDController(rtol=solve.rtol,
                                                                 atol=solve.atol),
                           adjoint=dfx.ForwardMode())
-    ys, Ss = sol.ys  # (T, N), (T, P, N)
+    ys, Ss = sol.ys  # pyright: ignore[reportGeneralTypeIssues] (T, N), (T, P, N)
 
     def point(t, y, S):
         g = lambda y_, th: sig(t, y_, params_of(th))
@@ -310,12 +308,12 @@ class Importance(eqx.Module):
     `wrt`) and ranked signal (columns, `signals`), in the signal's unit; `relative` the same
     divided by the largest parameter's peak for that signal (1 = the most important)."""
 
-    peak: jax.Array
+    peak: Float[AnyArray, "params signals"]
     wrt: tuple[str, ...] = eqx.field(static=True)
     signals: tuple[str, ...] = eqx.field(static=True)
 
     @property
-    def relative(self) -> jax.Array:
+    def relative(self) -> Float[AnyArray, "params signals"]:
         top = jnp.max(self.peak, axis=0, keepdims=True)
         return jnp.where(top > 0, self.peak / jnp.where(top > 0, top, 1.0), 0.0)
 

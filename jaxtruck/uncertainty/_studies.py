@@ -145,11 +145,17 @@ class BeyondSampling:
     wc: WorstCase | None
     seconds: dict
 
+    @property
+    def mc_risk(self) -> np.ndarray:
+        """`(mc_samples,)` [rad] the Monte Carlo samples' risk (NaN where failed)."""
+        assert self.mc.risk_samples is not None  # (monte_carlo keeps them)
+        return np.asarray(self.mc.risk_samples[0])
+
     def arrays(self) -> dict[str, np.ndarray]:
         """The `beyond_*` keys of the `predict` layout."""
         p = "beyond_" + eps_prefix(self.eps)
         out = {"beyond_window": np.asarray(self.window), "beyond_t0": np.asarray(self.t0),
-               p + "mc_risk": self.mc.risk_samples[0], p + "lin_mean": self.lin.risk_mean[0],
+               p + "mc_risk": self.mc_risk, p + "lin_mean": self.lin.risk_mean[0],
                p + "lin_std": self.lin.risk_std[0], p + "ut_mean": self.ut.risk_mean[0],
                p + "ut_std": self.ut.risk_std[0]}
         if self.wc is not None:
@@ -175,7 +181,7 @@ class BeyondSampling:
     def summary(self) -> dict:
         """Means, standard deviations and extremes of the risk in degrees, per method."""
         deg = lambda v: float(np.degrees(v))  # noqa: E731
-        samples = np.asarray(self.mc.risk_samples[0])
+        samples = self.mc_risk
         mc, lin, ut = self.mc, self.lin, self.ut
         return {
             "eps": self.eps, "window_t0_s": self.t0, "mc_samples": int(samples.size),

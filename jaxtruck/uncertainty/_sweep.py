@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._types import AnyArray, Bool, Float
 from ..model import TractorSemitrailer, TruckParams
 from ..sim import SolveConfig, ramp_steer, simulate
 from ..sim._config import solve_config
@@ -20,14 +21,14 @@ class Sweep(eqx.Module):
     `parameter`; `lift_off` where a wheel of the nominal run lifted off (the model is
     non-smooth there and the vehicle near rollover)."""
 
-    speeds_kmh: jax.Array
-    steer_deg: jax.Array
-    peak: jax.Array
-    lift_off: jax.Array
+    speeds_kmh: Float[AnyArray, " speeds"]
+    steer_deg: Float[AnyArray, " steer"]
+    peak: Float[AnyArray, "speeds steer signals"]
+    lift_off: Bool[AnyArray, "speeds steer"]
     parameter: str = eqx.field(static=True)
     signals: tuple[str, ...] = eqx.field(static=True)
 
-    def ratio(self, num: str = "x_t", den: str = "y_t") -> jax.Array:
+    def ratio(self, num: str = "x_t", den: str = "y_t") -> Float[AnyArray, "speeds steer"]:
         """peak(num) / peak(den) over the grid."""
         return (self.peak[..., self.signals.index(num)]
                 / self.peak[..., self.signals.index(den)])
@@ -44,6 +45,7 @@ def _sweep(model, template, params, parameter, idx, solve, v, d):
                                  throw=False)
         peak = jnp.max(jnp.abs(theta0[0] * raw[0][:, np.array(idx)]), axis=0)
         traj = simulate(model, sc, params, solve=solve, validate=False, throw=False)
+        assert traj.outputs is not None  # (simulate with outputs)
         return peak, jnp.any(traj.outputs.lift_off > 0) | ~traj.success
 
     return jax.vmap(point)(v, d)
