@@ -26,3 +26,21 @@ def perturbed_state(p: TruckParams, rng, speed=15.0, scale=0.05):
     x[12:18] = rng.normal(size=6) * scale
     x[18:] = rng.normal(size=x.size - 18) * scale
     return jnp.asarray(x)
+
+
+def assert_fits_layout(layout, path, **vocab):
+    """The npz (with its JSON metadata) or JSON file at `path` matches `layout`: every key is
+    in it, every key written always is there, shapes and dtypes agree; and the metadata has
+    the layout's keys. `vocab`: the names placeholders stand for (`state=STATE_NAMES`)."""
+    import json
+
+    if str(path).endswith(".json"):
+        doc = json.loads(open(path).read())
+        problems = layout.validate(doc, vocab)
+    else:
+        with np.load(path) as f:
+            arrays = {k: f[k] for k in f.files}
+        meta = json.loads(str(arrays["metadata"]))
+        problems = layout.validate(arrays, vocab, metadata=meta)
+        assert meta.get("layout", layout.text()) == layout.text()
+    assert not problems, problems

@@ -1,5 +1,5 @@
 """Speed adaptation: the speed-limit lag, the law, the compiled loop against plain simulation,
-and the issue's checks on true plants the supervisor does not know."""
+and the acceptance checks on true plants the supervisor does not know."""
 
 import json
 import math
@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
+from helpers import assert_fits_layout
+from jaxtruck.io import WARN
 from jaxtruck.safety import LANE_DEPARTURE, Level, SpeedAdaptation, adapt, evaluate
 from jaxtruck.sim import Resumed, SpeedLimited
 from jaxtruck.uncertainty import PAPER_PARAMETERS, Uniform
@@ -130,6 +132,7 @@ def test_adaptation_checks_on_unknown_plants(ic_eval):
     assert nom.command.min() < 12.0 and nom.ratio[0, on_route, :3].max() < 1.0
 
 
+@pytest.mark.slow  # (1-2 minutes; `pytest -m slow`)
 def test_no_false_alarm_on_a_gentle_curve(ic_eval):
     """IC at 60 % of its curvature: no WARNING for the nominal plant along the route (the
     full curve warns for the same plant and models: the test above)."""
@@ -158,6 +161,7 @@ def test_warn_cli_prints_the_table_and_writes_the_layout(ic_eval, tmp_path, caps
     assert meta["checks"] == ic_eval.checks() and meta["roll_limit_deg"] == 4.0
     assert (figs / "fig7_ic_speed_adaptation.png").stat().st_size > 10_000
     assert (figs / "increasing-curve_adaptation_summary.png").stat().st_size > 10_000
+    assert_fits_layout(WARN, out)
 
 
 def test_warn_cli_rejects_bad_input_with_the_unit(capsys):
@@ -172,10 +176,10 @@ def test_warn_cli_rejects_bad_input_with_the_unit(capsys):
     assert "indicators" in capsys.readouterr().err
 
 
-# ---------------------------------------------------------------- the issue's evaluation
+# ------------------------------------------------------------- the full-size evaluation
 @pytest.mark.slow
-def test_issue_evaluation_50_plants():
-    """The issue's evaluation at full size: IC at eps = 15 %, 50 true plants, 100 models (about
+def test_full_size_evaluation_50_plants():
+    """The evaluation at full size: IC at eps = 15 %, 50 true plants, 100 models (about
     4 minutes on 2 cores), and the lane-departure function on OT."""
     ev = evaluate(MODEL, jt.increasing_curve(), DIST, plants=50, samples=100, seed=0)
     checks = ev.checks()

@@ -10,10 +10,10 @@ import pytest
 
 PKG = Path(__file__).parent.parent / "jaxtruck"
 
-BASE = {"_core", "_errors", "_host", "_versions", "_compat"}  # what every layer may use
+BASE = {"_core", "_errors", "_host", "_types", "_versions", "_compat"}  # every layer may use
 # part -> parts it may import (an arrow means "is used by")
 ALLOWED = {
-    "_core": set(), "_errors": set(), "_host": set(), "_versions": set(),
+    "_core": set(), "_errors": set(), "_host": set(), "_types": set(), "_versions": set(),
     "model": BASE,
     "sim": BASE | {"model"},
     "io": BASE | {"model", "sim"},

@@ -4,8 +4,14 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 import jaxtruck as jt
+from helpers import assert_fits_layout
+from jaxtruck.io import PREDICT, SENSITIVITY, SIMULATE
+
+
+STATIONS = jt.TruckParams.nominal().axles.station_names()
 
 
 def _run(*args, cwd=None):
@@ -38,6 +44,7 @@ def test_simulate_writes_npz_with_every_name_and_metadata(tmp_path):
     assert float(q.trailer.m) == 35000 and float(q.get("axles.trailer.C_alpha")) == 3.5e5
     assert np.abs(vx * 3.6 - 50).max() < 1.5
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave no temporary files
+    assert_fits_layout(SIMULATE, out, state=jt.STATE_NAMES, station=STATIONS)
 
 
 def test_bad_override_is_a_clear_error(tmp_path):
@@ -70,6 +77,8 @@ def test_closed_loop_scenario_writes_path_outputs_and_plan_view(tmp_path):
         assert meta["units"]["lateral_t"] == "m" and meta["path"]["lane_width_m"] == 3.5
         assert np.sqrt(np.mean(f["lateral_t"] ** 2)) < 0.2
         assert f["s_path"][-1] > 280  # the hitch has driven the manoeuvre's 280 m
+        assert set(meta["units"]) == set(f.files) - {"metadata"}
+    assert_fits_layout(SIMULATE, out, state=jt.STATE_NAMES, station=STATIONS)
 
 
 def test_defaults_take_the_precision_in_force_when_built():
@@ -104,6 +113,7 @@ def test_sensitivity_writes_arrays_by_name_and_the_paper_figure(tmp_path):
         meta = json.loads(str(f["metadata"]))
     assert meta["loop"] == "open" and meta["parameter_units"]["trailer.h"] == "m"
     assert meta["units"]["roll_s"] == "rad"
+    assert_fits_layout(SENSITIVITY, out, signal=(*jt.STATE_NAMES, "LTR_t", "LTR_s"))
 
 
 def test_sensitivity_rejects_closed_loop_without_path_and_bad_names(tmp_path):
@@ -113,6 +123,7 @@ def test_sensitivity_rejects_closed_loop_without_path_and_bad_names(tmp_path):
     assert r.returncode == 2 and "trailer.mass" in r.stderr
 
 
+@pytest.mark.extended
 def test_sensitivity_runs_in_float32(tmp_path):
     from jaxtruck.uncertainty import sensitivities
 
@@ -128,6 +139,7 @@ def test_sensitivity_runs_in_float32(tmp_path):
         assert np.abs(f["n_roll_s"][0] - expect).max() < 1e-3 * np.abs(expect).max()
 
 
+@pytest.mark.extended
 def test_predict_writes_the_layout_and_figures(tmp_path):
     out, figs = tmp_path / "pred.npz", tmp_path / "figs"
     args = ["predict", "--scenario", "overtake", "--eps", "0.05,0.15", "--samples", "6",
@@ -156,17 +168,21 @@ def test_predict_writes_the_layout_and_figures(tmp_path):
     assert meta["status_codes"][0] == "ok" and "layout" in meta
     assert (figs / "fig6_ot_predictions.png").stat().st_size > 10_000
     assert np.isfinite(first).all()
+    assert_fits_layout(PREDICT, out, state=jt.STATE_NAMES)
 
 
-def test_predict_rejects_bad_input_with_the_unit():
-    r = _run("predict", "--eps", "5")
-    assert r.returncode == 2 and "eps" in r.stderr and "fraction" in r.stderr
-    r = _run("predict", "--devices=0")
-    assert r.returncode != 0 and "--devices must be an integer >= 1" in r.stderr
-    r = _run("predict", "--eps", "0.1,0.10")
-    assert r.returncode == 2 and "twice" in r.stderr
-    r = _run("predict", "--reinit", "0.013")
-    assert r.returncode == 2 and "reinit = 0.013 s" in r.stderr
+def test_predict_rejects_bad_input_with_the_unit(capsys):
+    """In process: each is refused before anything is simulated."""
+    from jaxtruck.cli import main
+
+    for args, words in [(("--eps", "5"), ("eps", "fraction")),
+                        (("--devices=0",), ("--devices must be an integer >= 1",)),
+                        (("--eps", "0.1,0.10"), ("twice",)),
+                        (("--reinit", "0.013"), ("reinit = 0.013 s",)),
+                        (("--quantiles", "0.5,2"), ("quantiles must lie in [0, 1]",))]:
+        assert main(["predict", *args]) == 2
+        err = capsys.readouterr().err
+        assert all(w in err for w in words), (args, err)
 
 
 def test_bench_runs_the_suite_of_the_checkout(capfd, monkeypatch):
@@ -200,3 +216,38 @@ def test_a_newcomers_mistakes_get_one_line_that_says_what_to_do(tmp_path):
         assert len(lines) == 1, (args, lines)
         assert all(w in lines[0] for w in words), (args, lines[0])
     assert (tmp_path / "file").read_text() == "not a folder"
+
+
+def test_scenarios_change_from_the_command_line_and_routes_come_from_files(tmp_path, capsys):
+    """--scenario-set changes a named scenario's settings (recorded in the metadata); a CSV
+    of x, y points is a route; a bad setting is one line naming it and its unit."""
+    from jaxtruck.cli import main
+
+    out = tmp_path / "ic60.npz"
+    r = _run("simulate", "--scenario", "increasing-curve", "--scenario-set", "speed_kmh=60",
+             "duration=4", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    with np.load(out) as f:
+        meta = json.loads(str(f["metadata"]))
+        assert abs(f["vx"][0] * 3.6 - 60.0) < 1e-9 and f["t"][-1] == 4.0
+    assert meta["scenario_settings"]["speed_kmh"] == 60.0
+    road = tmp_path / "road.csv"
+    d = np.linspace(0.0, 120.0, 25)
+    road.write_text("x [m],y [m]\n" + "".join(f"{v:.3f},{2.0 * np.sin(v / 40):.4f}\n"
+                                              for v in d))
+    r = _run("simulate", "--scenario", str(road), "--scenario-set", "speed_kmh=30", "--out",
+             str(tmp_path / "road.npz"))
+    assert r.returncode == 0, r.stderr
+    with np.load(tmp_path / "road.npz") as f:
+        assert np.abs(f["lateral_t"]).max() < 0.1 and f["path_x"][0] < 0  # the lead
+    for args, words in [(["--scenario-set", "speed_kmh=500"], ["speed_kmh = 500 [km/h]",
+                                                               "<= 150"]),
+                        (["--scenario-set", "speed=3"], ["no setting 'speed'", "speed_kmh"]),
+                        (["--scenario-set", "speed_kmh"], ["name=number"]),
+                        (["--scenario", str(tmp_path / "none.csv")], ["cannot read route"])]:
+        assert main(["simulate", *args]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and all(w in err[0] for w in words), (args, err)
+    assert main(["scenarios"]) == 0
+    text = capsys.readouterr().out
+    assert "increasing-curve (closed loop)" in text and "clothoid_length = 200 [m]" in text

@@ -15,7 +15,8 @@ MODEL = TractorSemitrailer()
 NOMINAL = {"rms": 0.20, "max": 0.50}  # tractor lateral deviation bounds [m]
 
 
-@pytest.fixture(scope="module", params=["increasing-curve", "overtake"])
+@pytest.fixture(scope="module", params=["increasing-curve",
+                                        pytest.param("overtake", marks=pytest.mark.extended)])
 def run(request):
     p = TruckParams.nominal()
     sc = jt.get_scenario(request.param)
@@ -74,6 +75,7 @@ def test_heavier_trailer_with_less_grip_still_tracks(run):
     assert np.abs(lat).max() <= 2 * NOMINAL["max"]
 
 
+@pytest.mark.slow  # (1-2 minutes; `pytest -m slow`)
 def test_closed_loop_gradient_matches_central_differences():
     p = TruckParams.nominal()
     sc = jt.increasing_curve(duration=12.0, dt_save=0.05)

@@ -199,6 +199,7 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # (1-2 minutes; `pytest -m slow`)
 def test_two_devices_give_the_same_predictions(tmp_path, ic_protocol):
     """The sample axis sharded over two (host) devices gives the results of one device, in a
     fresh process with XLA_FLAGS=--xla_force_host_platform_device_count=2."""

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
+from helpers import assert_fits_layout
 from jaxtruck.estimation import Experiment, Transform, fit, fit_percent, signal_scales
-from jaxtruck.io import Recording
+from jaxtruck.io import FIT_REPORT, RECORDING, Recording
 from jaxtruck.sim import trajectory_columns
 
 
@@ -83,7 +84,7 @@ FREE = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha", "
 
 @pytest.mark.slow
 def test_noise_free_recovery_of_nine_parameters_started_30_percent_off():
-    """The issue's check: 8 or more free parameters started 30 % off, recovered to 0.5 %
+    """The recovery check: 8 or more free parameters started 30 % off, recovered to 0.5 %
     (Levenberg-Marquardt, output error, two runs; about 2 minutes). Multiple shooting from
     this far off on these short runs stops short (measured: 3 s segments, trailer.h 4.9 % off
     and one parameter 71 %): its nodes absorb what the slow roll dynamics would tell; it is
@@ -167,6 +168,24 @@ def test_make_data_cli_writes_loadable_recordings_or_nothing(tmp_path):
     (run,) = load_dataset(out)
     assert run.name == "sine-steer" and len(run.t) == 301
     assert float(load_params(out / "true_params.toml").trailer.m) == float(P.trailer.m)
+    assert not RECORDING.validate({"t": run.t, **run.columns}, {"signal": MEASURED})
+
+
+@pytest.mark.extended
+def test_fit_cli_writes_the_fitted_set_and_the_report_layout(tmp_path, capsys):
+    """One LM step on the shipped sine steer: a TOML that reads back and a report that fits
+    the fit-report layout."""
+    from pathlib import Path
+
+    from jaxtruck.cli import main
+
+    data = Path(__file__).parent.parent / "data" / "synthetic" / "sine-steer.npz"
+    out, report = tmp_path / "fitted.toml", tmp_path / "fit.json"
+    assert main(["fit", "--data", str(data), "--free", "trailer.h", "--steps", "1", "--out",
+                 str(out), "--report", str(report)]) == 0
+    assert "trailer.h" in capsys.readouterr().out
+    assert float(jt.load_params(out).trailer.h) > 0
+    assert_fits_layout(FIT_REPORT, report)
 
 
 def test_fit_cli_rejects_bad_input_and_writes_nothing(tmp_path, capsys):
@@ -220,6 +239,7 @@ def _short_run():
     return Experiment.from_recording(_recording(sc, "short", dt=0.05))
 
 
+@pytest.mark.slow  # (1-2 minutes; `pytest -m slow`)
 def test_multiple_shooting_layout_and_block_jacobian():
     """Cut in two 1 s segments with nodes on the start parameters' own simulation, the segments'
     output residuals are the output-error residuals sample for sample and the defects vanish;
@@ -262,6 +282,7 @@ def test_multiple_shooting_layout_and_block_jacobian():
     np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
 
 
+@pytest.mark.extended
 def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
     """With a `SaturationResidual` (3 weights, knots at utilisations the run reaches) the
     unknowns are theta, the weights, then the nodes; the block Jacobian has a column for
@@ -344,7 +365,7 @@ def test_fit_result_feeds_the_ensembles_multivariate_normal():
         res.distribution(include_unidentifiable=True)
 
 
-# ------------------------------------------------------------------ the issue's studies (slow)
+# ------------------------------------------------------------------ the full studies (slow)
 HELD_OUT = ("slalom", "acceleration")
 TRUE_FREE = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha", "trailer.h",
              "trailer.Ixx", "trailer.Izz", "tractor.Izz", "axles.trailer.k_arb")

@@ -1,6 +1,7 @@
 """Recordings (measured data) in CSV and npz: round trips, masks, and clear errors."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -105,3 +106,36 @@ def test_bad_npz_files_give_clear_errors_and_saving_changes_nothing(tmp_path):
     assert good.read_bytes() == before and not (tmp_path / "a.txt").exists()
     with pytest.raises(RecordingError, match="7 samples, t has 6"):
         _rec(vy=np.zeros(7))
+
+
+def test_a_layout_names_what_a_file_gets_wrong():
+    """The validator can fail: an unknown key, a key written always but missing, a dimension
+    of two sizes, a dtype; and it passes the file it describes."""
+    from jaxtruck.io import PREDICT
+
+    T, W, N = 5, 2, 3
+    good = {"t0": np.zeros(W), "t": np.zeros(T), "eps": np.array([0.1]),
+            "wrt": np.array(["trailer.m"]), "quantiles": np.array([0.5]), "run_t": np.zeros(7),
+            "run_roll_s": np.zeros(7), "nominal_roll_s": np.zeros((W, T)),
+            "eps0.1_values": np.zeros((N, 1)), "eps0.1_status": np.zeros((W, N), int),
+            "eps0.1_roll_s": np.zeros((W, N, T)), "eps0.1_min_roll_s": np.zeros((W, T)),
+            "eps0.1_max_roll_s": np.zeros((W, T)), "eps0.1_q_roll_s": np.zeros((1, W, T))}
+    vocab = {"state": ("roll_s",)}
+    assert PREDICT.validate(good, vocab) == []
+    bad = dict(good, extra=np.zeros(3), **{"eps0.1_max_roll_s": np.zeros((W, T + 1)),
+                                          "eps0.1_status": np.zeros((W, N))})
+    del bad["t0"]
+    problems = "; ".join(PREDICT.validate(bad, vocab))
+    for words in ("'extra' is not in the layout", "'t0' is missing", "T = 6, other keys T = 5",
+                  "eps0.1_status has dtype float64"):
+        assert words in problems, problems
+    assert PREDICT.validate(good, vocab, metadata={}) and "scenario" in PREDICT.text()
+
+
+def test_the_layout_page_is_made_from_the_layouts():
+    """docs/layouts.md is `python -m jaxtruck.io`'s output (regenerate it when a layout
+    changes)."""
+    from jaxtruck.io._layouts import markdown
+
+    page = Path(__file__).parent.parent / "docs" / "layouts.md"
+    assert page.read_text() == markdown(), "run: python -m jaxtruck.io > docs/layouts.md"

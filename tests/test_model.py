@@ -235,6 +235,7 @@ def test_steady_yaw_rate_matches_linear_single_track(U):
     np.testing.assert_allclose(r, r_lin, rtol=0.02)
 
 
+@pytest.mark.extended
 def test_linearisation_is_stable_from_5_to_30_mps():
     p = TruckParams.nominal()
     for speed in (5.0, 10.0, 20.0, 30.0):

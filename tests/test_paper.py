@@ -14,6 +14,7 @@ import pytest
 
 import jaxtruck as jt
 from jaxtruck import paper, paper as report
+from jaxtruck.io import PAPER_REPORT, PAPER_STUDY
 
 
 ROOT = Path(__file__).parent.parent
@@ -177,6 +178,7 @@ def test_bad_stage_and_unwritable_folder_give_one_clear_line(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.extended
 def test_interrupted_run_leaves_no_file_of_its_own(tmp_path):
     """SIGTERM after the first stage has finished (its figures are drawn, in the staging
     folder): exit status 143, the folder holds what it held before, no staging folder, no
@@ -189,14 +191,14 @@ def test_interrupted_run_leaves_no_file_of_its_own(tmp_path):
     out.mkdir()
     (out / "report.md").write_text("an earlier report\n")
     (out / ".paper-partial-old").mkdir()  # left by a killed run: removed
-    proc = subprocess.Popen(_cli("paper", "--quick", "--stages", "sensitivity,estimation",
+    proc = subprocess.Popen(_cli("paper", "--quick", "--stages", "prediction_overtake,estimation",
                                  "--out", str(out)), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env={**os.environ,
                                                                     "PYTHONUNBUFFERED": "1"})
     lines = queue.Queue()
     threading.Thread(target=lambda: [lines.put(s) for s in proc.stdout], daemon=True).start()
     seen, deadline = [], time.monotonic() + 400
-    while time.monotonic() < deadline and not any(" sensitivity: " in s for s in seen):
+    while time.monotonic() < deadline and not any(" prediction_overtake: " in s for s in seen):
         try:
             seen.append(lines.get(timeout=5))
         except queue.Empty:
@@ -206,7 +208,7 @@ def test_interrupted_run_leaves_no_file_of_its_own(tmp_path):
                                     "--out", str(out)), capture_output=True, text=True,
                                timeout=120)
             assert r.returncode == 2 and "another jaxtruck paper" in r.stderr, r.stderr
-    assert any(" sensitivity: " in s for s in seen), seen
+    assert any(" prediction_overtake: " in s for s in seen), seen
     children = _children(proc.pid)
     assert children  # the workers
     proc.send_signal(signal.SIGTERM)
@@ -249,6 +251,9 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
     for study in paper.STAGES:
         with np.load(out / f"{study}.npz") as f:
             assert json.loads(str(f["metadata"]))["study"] == study
+        assert not PAPER_STUDY[study].validate(dict(np.load(out / f"{study}.npz")),
+                                               {"state": jt.STATE_NAMES})
+    assert not PAPER_REPORT.validate(json.loads((out / "report.json").read_text()))
     data = json.loads((out / "report.json").read_text())
     assert [c["id"] for c in data["claims"]] == [c.id for c in report.CLAIMS]
     assert data["claims"] == report.verdicts(data["measured"])
@@ -262,9 +267,13 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
     assert not list(out.glob(".paper-partial-*")) and not list(out.glob("*.tmp"))
 
     before = (out / "fig6_ot_predictions.png").stat().st_mtime_ns
-    r = subprocess.run(_cli("paper", "--quick", "--stages", "prediction_overtake", "--out",
-                            str(out)), capture_output=True, text=True, timeout=600)
+    code = ("import jaxtruck.paper as p; "
+            f"r = p.run({str(out)!r}, 'quick', ['prediction_overtake'], log=None); "
+            "print(sorted(r.files), r.verdicts[-2]['verdict'])")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=600)  # the paper from Python
     assert r.returncode == 0, r.stderr[-3000:]
+    assert "prediction_overtake.npz" in r.stdout and "not run" in r.stdout
     assert (out / "fig6_ot_predictions.png").stat().st_mtime_ns > before
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["fig6_ot_predictions.png", "fig6_ot_predictions.pdf", "prediction_overtake.npz",

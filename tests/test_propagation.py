@@ -47,7 +47,7 @@ def test_propagation_matches_monte_carlo_at_5_percent(ic_protocol, box, mc, meth
     res = method(ic_protocol, box, PeakRoll(), windows=[WINDOW])
     assert np.isnan(mc.risk_samples).sum() == 0
     m, s = mc.risk_mean[0], mc.risk_std[0]
-    assert abs(res.risk_mean[0] / m - 1) < 0.10, (res.risk_mean, m)  # the issue's bound
+    assert abs(res.risk_mean[0] / m - 1) < 0.10, (res.risk_mean, m)  # the required bound
     assert abs(res.risk_mean[0] - m) < 0.1 * s, (res.risk_mean, m, s)  # and one that can fail
     assert abs(res.risk_std[0] / s - 1) < 0.10, (res.risk_std, s)
     # the states' standard deviation too, where the spread is well above round-off
@@ -76,6 +76,7 @@ def test_worst_case_is_at_least_the_worst_of_the_samples(ic_protocol, box, mc):
     np.testing.assert_allclose(again.risk_mean[0], wc.risk[0], rtol=1e-6)
 
 
+@pytest.mark.slow  # (1-2 minutes; `pytest -m slow`)
 def test_a_kinked_risk_defeats_linearisation_but_not_sigma_points(ic_protocol):
     """Peak |lateral deviation| has a kink where the nominal deviation changes sign: a first-order
     method returns the nominal value as the mean, below the Monte Carlo mean (Jensen: E|X| >=

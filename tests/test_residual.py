@@ -1,6 +1,7 @@
-"""The hybrid model: learned generalised forces beside the physics (`residual.py`), checked
-against the mass matrix; the learned saturation curve (`SaturationResidual`) against the
-friction circle; and (slow) the hybrid fitted to data from tyres that saturate."""
+"""The hybrid model: learned generalised forces beside the physics, checked against the mass
+matrix; a learned lateral tyre force (`TyreResidual`) against a shifted linear tyre; the
+learned saturation curve (`SaturationResidual`) against the friction circle; and (slow) the
+hybrid fitted to data from tyres that saturate."""
 
 import equinox as eqx
 import jax
@@ -23,6 +24,31 @@ class _Constant(eqx.Module):
 
     def __call__(self, x, u):
         return self.q
+
+
+def _live(module, seed):
+    """`module` with random last-layer weights, so that every layer's gradient is non-zero."""
+    last = module.net.layers[-1].weight
+    return eqx.tree_at(lambda m: m.net.layers[-1].weight, module,
+                       0.1 * jax.random.normal(jax.random.key(seed), last.shape))
+
+
+def _check_weight_gradient(model_of, module, seed):
+    """d (yaw acceleration) / d weights of `model_of(module)` by reverse mode against a
+    central difference along a random direction."""
+    arrays, rest = eqx.partition(module, eqx.is_inexact_array)
+    flat, unravel = jax.flatten_util.ravel_pytree(arrays)
+
+    @jax.jit
+    def yaw_acc(w):
+        return model_of(eqx.combine(unravel(w), rest)).vector_field(0.0, X, U, P)[8]
+
+    g = jax.grad(yaw_acc)(flat)
+    d = jax.random.normal(jax.random.key(seed), flat.shape)
+    h = 1e-5
+    fd = (yaw_acc(flat + h * d) - yaw_acc(flat - h * d)) / (2 * h)
+    assert float(jnp.abs(g).max()) > 0
+    np.testing.assert_allclose(g @ d, fd, rtol=1e-6)
 
 
 def test_untrained_residual_is_the_physics_exactly():
@@ -51,28 +77,48 @@ def test_learned_forces_act_through_the_mass_matrix():
 def test_hybrid_is_differentiable_in_its_weights_under_jit_and_vmap():
     """d (vector field) / d weights by reverse mode matches a central difference along a
     random direction; the hybrid vmaps over states."""
-    res = ResidualForces.mlp(jax.random.key(1))
-    # give the last layer weights so that every layer's gradient is non-zero
-    res = eqx.tree_at(lambda r: r.net.layers[-1].weight, res,
-                      0.1 * jax.random.normal(jax.random.key(2), res.net.layers[-1].weight.shape))
-    arrays, rest = eqx.partition(res, eqx.is_inexact_array)
-    flat, unravel = jax.flatten_util.ravel_pytree(arrays)
-
-    @jax.jit
-    def yaw_acc(w):
-        m = jt.TractorSemitrailer(learned=eqx.combine(unravel(w), rest))
-        return m.vector_field(0.0, X, U, P)[8]
-
-    g = jax.grad(yaw_acc)(flat)
-    d = jax.random.normal(jax.random.key(3), flat.shape)
-    h = 1e-5
-    fd = (yaw_acc(flat + h * d) - yaw_acc(flat - h * d)) / (2 * h)
-    assert float(jnp.abs(g).max()) > 0
-    np.testing.assert_allclose(g @ d, fd, rtol=1e-6)
+    res = _live(ResidualForces.mlp(jax.random.key(1)), 2)
+    _check_weight_gradient(lambda r: jt.TractorSemitrailer(learned=r), res, 3)
     m = jt.TractorSemitrailer(learned=res)
     xs = jnp.stack([X, X.at[1].set(-0.3)])
     out = jax.vmap(lambda x: m.vector_field(0.0, x, U, P))(xs)
     assert out.shape == (2, X.shape[0]) and bool(jnp.all(jnp.isfinite(out)))
+
+
+class _ShiftedTyre(jt.AbstractTyreModel):
+    """The linear tyre with a lateral force `dfy` [N] added at every station: an independent
+    statement of what a `TyreResidual` whose network outputs a constant must be."""
+
+    dfy: float
+
+    def slip_rate(self, alpha, vx_n, vy_n, sigma, v_min):
+        return jt.LinearTyre().slip_rate(alpha, vx_n, vy_n, sigma, v_min)
+
+    def forces(self, alpha, kappa, fz, C_alpha, C_kappa, mu):
+        return C_kappa * kappa, C_alpha * alpha + self.dfy
+
+
+def test_tyre_residual_is_a_lateral_tyre_force_and_learns_by_gradient():
+    """`TyreResidual`: untrained, its vector field is the base tyre's exactly; a network that
+    outputs the constant c (last layer weights 0, bias c) is the base tyre plus a lateral force
+    `force_scale * c` at every station, the vector field equal to that of `_ShiftedTyre`; the
+    gradient of the yaw acceleration in the weights matches a central difference."""
+    from jaxtruck.model import TyreResidual
+
+    plain = jt.TractorSemitrailer()
+    tyre = TyreResidual.mlp(jax.random.key(4))
+    untrained = jt.TractorSemitrailer(tyre=tyre)
+    assert jnp.array_equal(untrained.vector_field(0.0, X, U, P), plain.vector_field(0.0, X, U, P))
+    c = 0.05
+    const = eqx.tree_at(lambda t: t.net.layers[-1].bias, tyre, jnp.full((), c))
+    shifted = jt.TractorSemitrailer(tyre=_ShiftedTyre(dfy=c * tyre.force_scale))
+    np.testing.assert_allclose(jt.TractorSemitrailer(tyre=const).vector_field(0.0, X, U, P),
+                               shifted.vector_field(0.0, X, U, P), rtol=1e-10, atol=1e-10)
+    # and a force of that size moves the truck (the check above is not trivially true)
+    assert float(jnp.abs(shifted.vector_field(0.0, X, U, P)
+                         - plain.vector_field(0.0, X, U, P)).max()) > 1e-2
+
+    _check_weight_gradient(lambda t: jt.TractorSemitrailer(tyre=t), _live(tyre, 5), 6)
 
 
 def test_saturation_residual_spans_the_friction_circle_and_starts_as_the_physics():
@@ -154,7 +200,7 @@ def _saturating_data():
 
 @pytest.mark.slow
 def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
-    """Issue 7's hybrid criterion. Physics alone: the three cornering stiffnesses fitted by
+    """The hybrid criterion. Physics alone: the three cornering stiffnesses fitted by
     LM. Hybrid: the same three with a `SaturationResidual` (20 weights, ridge 1e-2), fitted
     together by LM from the physics' estimate. On every held-out run, every output the
     physics misses gains >= 5 fit points and no output loses more than 1. An output the

@@ -125,6 +125,7 @@ def test_importance_ranks_outline_parameters_last():
     assert imp.ranking("roll_s")[0][0] == "trailer.h"
 
 
+@pytest.mark.slow  # (1-2 minutes; `pytest -m slow`)
 def test_closed_loop_ic_matches_central_differences():
     p, sc = TruckParams.nominal(), increasing_curve()
     wrt = ("trailer.m", "axles.trailer.C_alpha", "axles.front.C_alpha")
@@ -146,6 +147,7 @@ def test_closed_loop_ic_matches_central_differences():
         assert c < 0.1 * o, (par, c, o)
 
 
+@pytest.mark.extended
 def test_open_loop_driver_reproduces_the_closed_loop_run():
     p, sc = TruckParams.nominal(), increasing_curve(duration=8.0)
     model = TractorSemitrailer()
@@ -167,6 +169,7 @@ def test_bad_requests_name_the_problem():
         importance(sensitivities(sc, p, ("trailer.m",)), ["lateral_t"])
 
 
+@pytest.mark.slow  # (1-2 minutes; `pytest -m slow`)
 def test_sweep_grid_points_match_single_studies():
     p = TruckParams.nominal()
     sw = speed_steer_sweep(p, [30.0, 60.0], [5.0])

@@ -65,6 +65,7 @@ def _final_state(scenario):
     return final
 
 
+@pytest.mark.extended
 def test_jacfwd_matches_central_differences():
     p = TruckParams.nominal()
     final = _final_state(jt.ramp_steer(duration=2.0, dt_save=0.5))
