@@ -5,6 +5,7 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
 
 import jax
@@ -43,7 +44,13 @@ def machine() -> dict:
     import jaxtruck
 
     dev = jax.devices()[0]
+    argv = list(sys.argv)
+    if "--out" in argv:  # where the JSON went is not part of what was measured
+        i = argv.index("--out")
+        del argv[i:i + 2]
     return {
+        "command": " ".join(["python", f"benchmarks/{os.path.basename(argv[0])}", *argv[1:]]),
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(), "python": platform.python_version(),
         "jax": jax.__version__, "diffrax": diffrax.__version__, "equinox": equinox.__version__,

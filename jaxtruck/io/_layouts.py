@@ -260,8 +260,8 @@ PAPER_ESTIMATION = Layout(
 PAPER_REPORT = Layout(
     "paper-report", "json", "report.json of `jaxtruck paper`: the claims with their verdicts, "
     "what was measured, and the run's settings", {},
-    (E("meta", (), "", "size, sizes, stages, figures, timings_s, versions, devices, machine, "
-       "params_toml, files", "J"),
+    (E("meta", (), "", "size, sizes, stages, command, date (UTC), figures, timings_s, versions, "
+       "devices, machine, params_toml, files", "J"),
      E("claims", (), "", "per claim: id, where, paper, how, jaxtruck, verdict", "J"),
      E("measured", (), "", "{study: what its claims read}", "J")))
 

@@ -15,7 +15,10 @@ from .._core import as_float
 from .._errors import InputError
 
 
-TRACTOR, TRAILER = 0, 1
+TRACTOR = 0
+"""Index of the tractor in per-unit arrays (`Unit`, `AxleGroups.unit`)."""
+TRAILER = 1
+"""Index of the semitrailer in per-unit arrays."""
 UNIT_NAMES = ("tractor", "trailer")
 
 PAPER_PARAMETERS = ("trailer.m", "trailer.h", "trailer.Ixx", "trailer.Izz",

@@ -35,7 +35,10 @@ INPUT_NAMES = ("delta_f", "kappa_left", "kappa_right")
 INPUT_UNITS = ("rad", "-", "-")
 
 # index helpers into the flat state (the eight generalised speeds, and the angles)
-I_VX, I_VY = 0, 1
+I_VX = 0
+"""Index of the hitch speed v_x [m/s] in the flat state."""
+I_VY = 1
+"""Index of the hitch speed v_y [m/s] in the flat state."""
 SL_POS = slice(2, 6)
 SL_RATES = slice(6, 12)  # (roll, pitch, yaw) rates of tractor then trailer
 SL_ANGLES = slice(12, 18)

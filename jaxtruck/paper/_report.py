@@ -11,7 +11,12 @@ import numpy as np
 from ._claims import CLAIMS, _g
 
 
-REPRODUCED, DIFFERS, NOT_RUN = "reproduced", "differs", "not run"
+REPRODUCED = "reproduced"
+"""Verdict of a claim whose measured number meets its threshold."""
+DIFFERS = "differs"
+"""Verdict of a claim measured and outside its threshold."""
+NOT_RUN = "not run"
+"""Verdict of a claim whose study was not part of the run (a stage or size left out)."""
 
 
 def verdicts(measured: dict) -> list[dict]:

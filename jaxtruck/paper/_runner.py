@@ -111,7 +111,7 @@ def _run(folder, sizes, stages, jobs, params, devices, log) -> PaperRun:
     timings["total"] = time.perf_counter() - t_all
     measured = {n: measured[n] for n in stages}  # the paper's order
     timings = {**{n: timings[n] for n in stages}, "total": timings["total"]}
-    meta = _meta(sizes, stages, written, timings, toml)
+    meta = _meta(sizes, stages, written, timings, toml, jobs)
     for fname, text in (("report.md", _report.render_markdown(measured, meta)),
                         ("report.json", _report.render_json(measured, meta))):
         save_text(folder.staging / fname, text)
@@ -125,12 +125,28 @@ def _run(folder, sizes, stages, jobs, params, devices, log) -> PaperRun:
                     timings)
 
 
-def _meta(sizes, stages, written, timings, toml) -> dict:
+def _command(sizes, stages, jobs) -> str:
+    """The command line that repeats this run (a `Sizes` of one's own has no flag)."""
+    words = ["jaxtruck paper"]
+    if sizes.name == "quick":
+        words.append("--quick")
+    elif sizes.name != "full":
+        words.append(f"(sizes {sizes.name!r})")
+    if tuple(stages) != tuple(STAGES):
+        words.append("--stages " + ",".join(stages))
+    if jobs != 2:
+        words.append(f"--jobs {jobs}")
+    return " ".join(words)
+
+
+def _meta(sizes, stages, written, timings, toml, jobs) -> dict:
     import jax
 
     from .._versions import git_commit, versions
 
     return {"size": sizes.name, "sizes": dataclasses.asdict(sizes), "stages": list(stages),
+            "command": _command(sizes, stages, jobs),
+            "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "figures": sorted({w.rsplit(".", 1)[0] for w in written if w.endswith(".png")}),
             "timings_s": timings, "versions": {**versions(), "commit": git_commit()},
             "devices": [str(d) for d in jax.devices()],

@@ -26,7 +26,10 @@ from ._paths import Path
 from ._routes import ScenarioError
 
 
-LEAD, TAIL = 20.0, 80.0  # [m] path before the start and beyond the end of the manoeuvre
+LEAD = 20.0
+"""[m] length of path before the start of a manoeuvre."""
+TAIL = 80.0
+"""[m] length of path beyond the end of a manoeuvre."""
 
 
 class Scenario(eqx.Module):
