@@ -1,4 +1,4 @@
-"""Physics checks of model.md 2.12, each against an independent fact."""
+"""Physics checks of the model (docs/model.md §6.7), each against an independent fact."""
 
 import diffrax as dfx
 import equinox as eqx
@@ -39,7 +39,7 @@ def test_mass_matrix_spd_and_planar_limit():
     M, _ = MODEL.mass_and_forcing(perturbed_state(p, rng, scale=0.2), jnp.zeros(3), p)
     np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-9)
     assert np.linalg.eigvalsh(M).min() > 0
-    # model.md 2.5 planar reference: zero roll and pitch, CoG heights at the hitch
+    # docs/model.md §6.1 planar limit: zero roll and pitch, CoG heights at the hitch
     q = p.set("tractor.h", float(p.h_H)).set("trailer.h", float(p.h_H))
     gamma = 0.3
     x = straight_running(q, 10.0).at[14].set(0.5).at[17].set(0.5 - gamma)
@@ -167,7 +167,7 @@ def test_static_equilibrium_loads_and_hitch_moments():
         xs = np.repeat(np.asarray(p.axles.x), 2)
         W = float((p.tractor.m + p.trailer.m) * p.g)
         # the 8-DOF model has no heave: vertical balance holds exactly at rest, to the pitch trim
-        # (of order 1e-5 rad) in motion (model.md 2.7, known limitation)
+        # (of order 1e-5 rad) in motion (docs/model.md §5.7, a known limitation)
         np.testing.assert_allclose(Fz.sum(), W, rtol=1e-12 if speed == 0 else 1e-3)
         for b, body in enumerate((p.tractor, p.trailer)):
             sel = np.repeat(np.asarray(p.axles.unit), 2) == b

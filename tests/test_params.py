@@ -10,7 +10,7 @@ from jaxtruck import ParameterError, TruckParams
 
 
 def test_nominal_derived_values_match_model_md():
-    # model.md 3.3 "Derived values": preloads 31 238 / 50 810 / 114 153 N, kingpin 85 615 N,
+    # docs/model.md §5.8: preloads 31 238 / 50 810 / 114 153 N, kingpin 85 615 N,
     # axle loads 6.4 / 10.4 / 23.3 t, total 40.0 t
     p = TruckParams.nominal()
     F0 = np.asarray(p.static_preloads())

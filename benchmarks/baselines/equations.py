@@ -1,4 +1,4 @@
-"""The 8-DOF tractor-semitrailer of `model.md`, written once as plain scalar arithmetic, the way
+"""The 8-DOF tractor-semitrailer of docs/model.md, written once as plain scalar arithmetic, the way
 a user would write it for SciPy or CasADi: no JAX, no jaxtruck. The same function builds
 
 - a NumPy/`math` right-hand side for `scipy.integrate.solve_ivp` (`ops = MathOps`), and
@@ -10,12 +10,12 @@ equal to `jaxtruck.rhs` to 1e-10 relative at random states.
 Parameters come in as a flat dict keyed by jaxtruck's dotted names (`jaxtruck_parameters`
 makes it from a `jaxtruck.TruckParams`): floats, or CasADi symbols for the ones a sensitivity
 or an ensemble varies. The static spring preloads follow from them (`static_preloads`,
-`model.md` 2.7). Linear tyres (no saturation), no learned residual: the paper's model, the
+docs/model.md §5.8). Linear tyres (no saturation), no learned residual: the paper's model, the
 default `jaxtruck.TractorSemitrailer()`.
 
 Each body (tractor 0, trailer 1) is written in its own unsprung frame with its five generalised
-speeds (v_x, v_y, roll, pitch and yaw rates) (`model.md` 2.3-2.5); the 8x8 mass matrix and the
-forcing are assembled from the two bodies' 5x5 blocks and solved by `ops.solve`.
+speeds (v_x, v_y, roll, pitch and yaw rates) (docs/model.md §4.3, §6.1, §6.2); the 8x8 mass
+matrix and the forcing are assembled from the two bodies' 5x5 blocks and solved by `ops.solve`.
 """
 
 import math
@@ -71,7 +71,7 @@ def jaxtruck_parameters(params) -> dict:
 
 
 def static_preloads(p) -> list:
-    """Static spring preload F_0 per station [N] (`model.md` 2.7): the trailer's groups share
+    """Static spring preload F_0 per station [N] (docs/model.md §5.8): the trailer's groups share
     its axle load from its pitch balance about the hitch, the rest is the kingpin load; the
     tractor's vertical and pitch balances give the front (steered) and rear loads."""
     g, groups = p["g"], [_group(p, q) for q in p["groups"]]

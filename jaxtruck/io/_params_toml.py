@@ -46,7 +46,7 @@ def params_to_toml(params: TruckParams) -> str:
                 f" ({source_of(name)})")
 
     out = ["# jaxtruck parameter set, SI units. Source of the nominal values: S the paper's",
-           "# Table II, C chosen (model.md 3.3).", ""]
+           "# Table II, C chosen by jaxtruck (docs/model.md section 8).", ""]
     out += [line(f, getattr(p, f.name), f.name) for f in numeric_fields(p)]
     for section in ("tractor", "trailer", "fifth_wheel"):
         mod = getattr(p, section)

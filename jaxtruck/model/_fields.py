@@ -33,8 +33,8 @@ ROLL_LIMIT_DEG = 4.0
 
 
 def source_of(name: str) -> str:
-    """`S` (the paper) or `C` (chosen, with its reasoning in the model documentation) for a
-    nominal parameter's dotted name."""
+    """`S` (the paper) or `C` (chosen by jaxtruck; docs/model.md §8 gives the reason for each
+    value) for a nominal parameter's dotted name."""
     return "S" if name in PAPER_PARAMETERS else "C"
 
 

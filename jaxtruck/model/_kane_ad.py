@@ -1,5 +1,5 @@
 """The statement of the physics and the test oracle of the production model: (M_u, f_u) of the
-eight generalised speeds by Kane's method with automatic differentiation (`model.md` 2.13).
+eight generalised speeds by Kane's method with automatic differentiation (docs/model.md §6.3).
 
 Velocities of every point where a force acts are plain world-frame functions of (q, u);
 partial velocities by `jax.jacfwd`, bias accelerations by a JVP along q', conservative forces
@@ -19,7 +19,7 @@ from ._state import SL_ALPHA, SL_ANGLES, SL_RATES
 
 
 def mass_and_forcing_ad(model, x, u, params: TruckParams):
-    """(M_u, f_u) by Kane's method with automatic differentiation (`model.md` 2.13).
+    """(M_u, f_u) by Kane's method with automatic differentiation (docs/model.md §6.3).
 
     World-frame velocities of every point where a force acts are plain functions of the
     generalised coordinates q and speeds u; their Jacobians in u are the partial velocities,

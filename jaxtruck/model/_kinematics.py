@@ -1,4 +1,4 @@
-"""Rotations, frames, and point and angular velocities of the two units (`model.md` 2.1-2.4, 2.8).
+"""Rotations, frames, and point and angular velocities of the two units (docs/model.md §4).
 
 Two views of the same kinematics:
 
@@ -9,10 +9,10 @@ Two views of the same kinematics:
   only its five generalised speeds `(vx, vy, droll_i, dpitch_i, dyaw_i)`.
 * **World form** (the test oracle). Velocities of points in the inertial frame E as plain functions
   of `(q, u)`, so that partial velocities are `jax.jacfwd` and bias accelerations a JVP
-  (`model.md` 2.13).
+  (docs/model.md §6.3).
 
 Rotation order z-y-x (yaw, then pitch about the unsprung y axis, then roll about the body x axis):
-R_S = R_z(psi) R_y(theta) R_x(phi) (`model.md` 2.1, open choice 1; default kept).
+R_S = R_z(psi) R_y(theta) R_x(phi) (docs/model.md §4.1; modelling choice 1 of §7.1).
 """
 
 import jax.numpy as jnp
@@ -47,7 +47,7 @@ def rot_z(a):
 # that these helpers fold away while tracing, so XLA never sees an operation on a structural
 # zero, and every operation is elementwise over bodies / stations (and over a `vmap` batch),
 # which XLA fuses into a few loops. This is how the production model avoids the dense products
-# with structural zeros of a naive AD formulation (`performance.md`).
+# with structural zeros of a naive AD formulation (the Kane-by-AD statement in `_kane_ad.py`).
 def _const(x, c):
     return isinstance(x, float) and x == c
 
@@ -123,7 +123,7 @@ class UnitFrames:
 
     `R` is R_y(theta) R_x(phi) (the sprung frame seen from the unsprung one), `axes` the partial
     angular velocities `(e_roll, e_y, e_Z)` of the speeds (droll, dpitch, dyaw), `omega` the
-    angular velocity and `omega_dot0` its velocity-dependent part (`model.md` 2.3).
+    angular velocity and `omega_dot0` its velocity-dependent part (docs/model.md §4.2).
     """
 
     def __init__(self, cos_roll, sin_roll, cos_pitch, sin_pitch, droll, dpitch, dyaw):
@@ -140,14 +140,14 @@ class UnitFrames:
 def hitch_partials(cos_art, sin_art):
     """Partial velocities of the hitch with respect to (vx, vy), in each unit's frame, from the
     cosine and sine of the articulation angle: the trailer sees the tractor-frame components
-    rotated by R_z(Gamma) (`model.md` 2.3)."""
+    rotated by R_z(Gamma) (docs/model.md §4.3)."""
     c = jnp.stack([jnp.ones_like(cos_art), cos_art])
     s = jnp.stack([jnp.zeros_like(sin_art), sin_art])
     return (c, s, 0.0), (-s, c, 0.0)
 
 
 def cog_ground_velocity(vx, vy, c, s, yaw_rate, x_G):
-    """d/dt of the CoG ground positions (x_t, y_t, x_s, y_s), `model.md` 2.8; `c`, `s` are
+    """d/dt of the CoG ground positions (x_t, y_t, x_s, y_s), docs/model.md §4.4; `c`, `s` are
     the cosines and sines of the two yaw angles."""
     vhx = vx * c[0] - vy * s[0]
     vhy = vx * s[0] + vy * c[0]
@@ -187,7 +187,7 @@ def hitch_velocity_world(yaw_t, vx, vy):
 
 
 def sprung_angular_velocity_world(roll, pitch, yaw, droll, dpitch, dyaw):
-    """omega_b = dpsi e_Z + dtheta e_theta + dphi e_roll in E components (`model.md` 2.3)."""
+    """omega_b = dpsi e_Z + dtheta e_theta + dphi e_roll in E components (docs/model.md §4.2)."""
     e_theta = rot_z(yaw) @ jnp.array([0.0, 1.0, 0.0])
     e_roll = rot_z(yaw) @ rot_y(pitch) @ jnp.array([1.0, 0.0, 0.0])
     return dyaw * E_Z + dpitch * e_theta + droll * e_roll

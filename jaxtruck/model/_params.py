@@ -3,12 +3,12 @@
 Every numeric field is a JAX array leaf, so a parameter set can be `vmap`ped, perturbed,
 differentiated and fitted. Each field carries its unit, meaning and validation rule in the field
 metadata; error messages and the TOML writer read them from there. The source of each nominal
-value (the provenance legend of `model.md` section 0: [S] paper, [C] chosen engineering value)
-is `source_of(name)`.
+value (S the paper, C chosen by jaxtruck; docs/model.md §8 gives the reason for each) is
+`source_of(name)`.
 
 Structure (how many axle groups a unit has, which are steered or driven) is static: a tractor with
 a tandem drive axle, or a trailer with three separate axles, is a different `AxleGroups`, not a
-different model (`model.md` 3.3, last paragraph).
+different model (docs/model.md §8.1).
 
 Derived quantities (static station preloads, kingpin load) are methods computed from the leaves
 every time, never cached, so a perturbed or vmapped parameter set never goes stale.
@@ -50,7 +50,8 @@ _VALIDATED: "weakref.WeakValueDictionary[int, TruckParams]" = weakref.WeakValueD
 
 
 class Unit(eqx.Module):
-    """One vehicle unit (tractor or semitrailer): its sprung body, all mass sprung (`model.md` 3.2).
+    """One vehicle unit (tractor or semitrailer): its sprung body, all mass sprung
+    (docs/model.md §1).
 
     Positions are measured from the hitch H along the unit's x axis, positive forward.
     """
@@ -71,7 +72,7 @@ class Unit(eqx.Module):
 
 
 class FifthWheel(eqx.Module):
-    """Fifth-wheel roll coupling, `model.md` 2.6(d):
+    """Fifth-wheel roll coupling, docs/model.md §5.4:
     T5 = k5 (phi_t - phi_s) + c5 (dphi_t - dphi_s)."""
 
     k5: Scalar = _p("N m/rad", "fifth-wheel roll stiffness", "nonneg")
@@ -79,7 +80,8 @@ class FifthWheel(eqx.Module):
 
 
 class AxleGroups(eqx.Module):
-    """All axle groups of the combination, as arrays with one entry per group (`model.md` 3.3).
+    """All axle groups of the combination, as arrays with one entry per group
+    (docs/model.md §1, §8).
 
     Each group has two tyre/suspension stations, left (+1) then right (-1). Spring, damper,
     cornering and slip stiffness are per station (per side of the group). The static fields are
@@ -131,7 +133,7 @@ class AxleGroups(eqx.Module):
 
 
 class TruckParams(eqx.Module):
-    """The whole parameter set of the tractor-semitrailer (`model.md` 3.3). SI units throughout.
+    """The whole parameter set of the tractor-semitrailer (docs/model.md §8). SI units throughout.
 
     Read and write single values by dotted name: `params.get("trailer.m")`,
     `params.set("axles.trailer.C_alpha", 3.5e5)` (or `axles.C_alpha[2]`).
@@ -151,7 +153,7 @@ class TruckParams(eqx.Module):
     # ------------------------------------------------------------------ presets
     @classmethod
     def nominal(cls) -> "TruckParams":
-        """The 40 t five-axle European combination with lumped axle groups (`model.md` 3.3)."""
+        """The 40 t five-axle European combination with lumped axle groups (docs/model.md §8)."""
         return cls(
             tractor=Unit(m=8000.0, x_G=1.90, h=1.00, Ixx=5.0e3, Iyy=3.2e4, Izz=3.5e4, Ixz=0.0,
                          cdA=0.6 * 9.5, x_a=3.0, h_a=2.0, x_front=4.6, x_rear=-1.1, width=2.5),
@@ -173,7 +175,8 @@ class TruckParams(eqx.Module):
     def nominal_five_axles(cls) -> "TruckParams":
         """The same combination with the trailer's tri-axle split into three axles at -6.39,
         -7.70 and -9.01 m, k, c and K_arb per axle one third of the group's, and C_alpha 1.1e5 per
-        tyre position (the paper's value read as per side per group, `model.md` 3.3)."""
+        tyre position (the paper's value read as per side of the whole group,
+        docs/model.md §8.1)."""
         p = cls.nominal()
         a = p.axles
         third = lambda v: [v[0], v[1], v[2] / 3, v[2] / 3, v[2] / 3]
@@ -192,7 +195,7 @@ class TruckParams(eqx.Module):
     # ------------------------------------------------------------------ derived quantities
     def axle_loads(self, xp=jnp) -> tuple[FloatLike, FloatLike]:
         """Static axle-group loads [N] (shape `(n_groups,)`) and the kingpin load [N]
-        (`model.md` 2.7).
+        (docs/model.md §5.8).
 
         Load sharing: the trailer's groups carry equal loads; on the tractor, the steered groups
         share the front load equally and the other groups the rear load. The trailer's pitch

@@ -6,8 +6,8 @@ the one that generalises to held-out runs on saturating tyres).
 
 `ResidualForces` maps the state and input to 8 generalised forces on the generalised speeds
 (v_x, v_y [N]; roll, pitch, yaw of the tractor, then of the trailer [N m]) that
-`TractorSemitrailer(learned=...)` adds to the forcing f_u of M_u u' = f_u (`model.md` 2.5),
-so the residual acts through the same mass matrix as every physical force. Any Equinox module
+`TractorSemitrailer(learned=...)` adds to the forcing f_u of M_u u' = f_u (docs/model.md §6.1,
+§6.6), so the residual acts through the same mass matrix as every physical force. Any Equinox module
 with the call signature `(x, u) -> (8,)` works; this one is a small `eqx.nn.MLP` on a
 physically chosen, scaled feature vector:
 

@@ -1,6 +1,6 @@
 """The named state and input of the model, and their flat layout at the solver boundary.
 
-State order (`model.md` 2.10): the paper's 18 states, then one slip angle per tyre station in
+State order (docs/model.md §2.1): the paper's 18 states, then one slip angle per tyre station in
 axle-group order, left before right. For the nominal layout (three groups) that is 24 states.
 
 | index | name | unit | meaning |
@@ -13,7 +13,7 @@ axle-group order, left before right. For the nominal layout (three groups) that 
 | 15..17 | `roll_s`, `pitch_s`, `yaw_s` | rad | semitrailer angles |
 | 18.. | `alpha_<group>_<L/R>` | rad | tyre slip angles (relaxation states) |
 
-Signs (ISO 8855, `model.md` 2.1): x forward, y left, z up; yaw > 0 to the left; roll > 0 to the
+Signs (ISO 8855, docs/model.md §3.2): x forward, y left, z up; yaw > 0 to the left; roll > 0 to the
 right (left side up); pitch > 0 nose down; steering > 0 to the left.
 """
 

@@ -1,4 +1,4 @@
-"""Tyre models: slip kinematics, slip relaxation and tyre forces (`model.md` 2.6(e)).
+"""Tyre models: slip kinematics, slip relaxation and tyre forces (docs/model.md §5.5).
 
 The paper's tyre is linear in slip with first-order lateral relaxation; `AbstractTyreModel` is the
 interface a saturating (Magic Formula, brush) model would implement. Arrays are over tyre
@@ -40,12 +40,12 @@ class LinearTyre(AbstractTyreModel):
         (sigma / v_x,n) d alpha/dt + alpha = -arctan(v_y,n / v_x,n).
 
     Low speed (choice documented here): the relaxation uses v_eff = max(v_x,n, v_min) with
-    v_min = 1 m/s by default (`model.md` 2.13), so the slip relaxes towards -arctan(v_y / v_eff)
+    v_min = 1 m/s by default (docs/model.md §7.3), so the slip relaxes towards -arctan(v_y / v_eff)
     with time constant sigma / v_eff. Below v_min, and when reversing, the model is regularised
     (finite, never NaN), not physical: it is a forward-driving handling model, and `simulate`
     reports `low_speed` in the outputs.
 
-    `saturate=True` (off by default, as in `model.md` 3.3) scales (F_x, F_y) onto the friction
+    `saturate=True` (off by default, docs/model.md §7.2) scales (F_x, F_y) onto the friction
     circle mu F_z when it is exceeded.
     """
 

@@ -1,11 +1,11 @@
 """The 8-DOF tractor-semitrailer: mass matrix, forcing, vector field, implicit residual, outputs.
 
-Equations of motion by Kane's method (`model.md` 2.5), in two formulations that must agree to
+Equations of motion by Kane's method (docs/model.md §6.1), in two formulations that must agree to
 round-off (tests check it):
 
 * `mass_and_forcing` (production): each sprung body's share of M_u and f_u is computed in its own
   unsprung frame for both bodies at once (arrays over bodies and tyre stations, 3-vectors as
-  tuples of components, `kinematics.py`), seeing only its five generalised speeds, so no
+  tuples of components, `_kinematics.py`), seeing only its five generalised speeds, so no
   structural zero is ever multiplied. The vector field then solves
   M_u u' = f_u by block elimination: the two bodies' 3x3 rotational blocks are decoupled given the
   hitch acceleration, which leaves a 2x2 Schur complement.
@@ -33,7 +33,7 @@ from ._tyres import AbstractTyreModel, LinearTyre, wheel_velocity
 
 
 class Outputs(eqx.Module):
-    """Model outputs at one instant (`model.md` 2.9). Per-unit arrays are (tractor, trailer)."""
+    """Model outputs at one instant (docs/model.md §2.3). Per-unit arrays are (tractor, trailer)."""
 
     Fz: Float[AnyArray, "*time stations"]  # normal load per tyre station [N]
     Fy: Float[AnyArray, "*time stations"]  # lateral tyre force per station, wheel axes [N]
@@ -110,7 +110,7 @@ class _Eval(NamedTuple):
 
 
 class TractorSemitrailer(eqx.Module):
-    """The 8-DOF tractor-semitrailer of `model.md` 3.2 with any number of axle groups per unit.
+    """The 8-DOF tractor-semitrailer of docs/model.md §1 with any number of axle groups per unit.
 
     **Arguments:**
     - `tyre`: the tyre model (default the paper's `LinearTyre`).
@@ -153,7 +153,7 @@ class TractorSemitrailer(eqx.Module):
         sf, st, sy = sin[0:2], sin[2:4], sin[4:6]
         cos_art, sin_art, cos_d, sin_d = cos[6], sin[6], cos[7], sin[7]
 
-        # --- kinematics of both bodies in their unit frames (model.md 2.3, 2.4)
+        # --- kinematics of both bodies in their unit frames (docs/model.md §4.2, §4.3, §6.2)
         fr = kin.UnitFrames(cf, sf, ct, st, droll, dpitch, dyaw)
         c_vx, c_vy = kin.hitch_partials(cos_art, sin_art)
         vH = kin.vadd(kin.scale(vx, c_vx), kin.scale(vy, c_vy))
@@ -173,14 +173,14 @@ class TractorSemitrailer(eqx.Module):
                 M[k, l] = kin.mul(m, kin.dot(cols[k], cols[l]))
                 if k >= 2:
                     M[k, l] = kin.add(M[k, l], kin.dot(fr.axes[k - 2], IE_axes[l - 2]))
-        # bias accelerations (model.md 2.5): a0 of the CoG, tau0 of the rotation
+        # bias accelerations (docs/model.md §6.1): a0 of the CoG, tau0 of the rotation
         w = fr.omega
         a0 = kin.vadd(kin.scale(dyaw[0], (kin.neg(vH[1]), vH[0], 0.0)),
                       kin.cross(fr.omega_dot0, rG), kin.cross(w, kin.cross(w, rG)))
         a0 = _materialise(*a0)
         tau0 = _materialise(*kin.vadd(kin.matvec(IE, fr.omega_dot0),
                                       kin.cross(w, kin.matvec(IE, w))))
-        # --- stations: suspension (model.md 2.6(b))
+        # --- stations: suspension (docs/model.md §5.2)
         xn, sn = jnp.repeat(ax.x, 2), lay.side
         wn, trk = jnp.repeat(ax.w, 2), jnp.repeat(ax.b, 2)
         dz, l_roll, l_pitch = forces.suspension_deflection(
@@ -190,7 +190,7 @@ class TractorSemitrailer(eqx.Module):
         Fs, = _materialise(forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2),
                                                    dz, dz_rate))
 
-        # --- tyres (model.md 2.6(e))
+        # --- tyres (docs/model.md §5.5)
         cd = 1.0 + lay.steered * (cos_d - 1.0)  # cos and sin of each wheel's steering angle
         sd = lay.steered * sin_d
         kappa = lay.drive_left * u[1] + lay.drive_right * u[2]
@@ -201,8 +201,8 @@ class TractorSemitrailer(eqx.Module):
         sigma = jnp.repeat(ax.sigma, 2)
         alpha_dot = self.tyre.slip_rate(alpha, vx_n, vy_n, sigma, self.v_min)
         C_alpha, C_kappa = jnp.repeat(ax.C_alpha, 2), jnp.repeat(ax.C_kappa, 2)
-        # the axle's lateral force for the load transfer is the linear C_alpha alpha (model.md
-        # 2.7): the loads then do not depend on themselves through a saturating tyre (no
+        # the axle's lateral force for the load transfer is the linear C_alpha alpha (docs/model.md
+        # §5.7): the loads then do not depend on themselves through a saturating tyre (no
         # algebraic loop); with `LinearTyre(saturate=True)` this is the unsaturated force
         Fy_axle = jnp.repeat((C_alpha * alpha * cd).reshape(-1, 2).sum(-1), 2)
         arb_roll = jnp.repeat(ax.k_arb * lay.spread_axles(roll), 2)
@@ -213,7 +213,7 @@ class TractorSemitrailer(eqx.Module):
         FxU, FyU = cd * fx - sd * fy, sd * fx + cd * fy
         Mz_tyre = lay.sum(xn * FyU - sn * trk / 2 * FxU)
 
-        # --- aerodynamic drag on each sprung body (model.md 2.6(f))
+        # --- aerodynamic drag on each sprung body (docs/model.md §5.6)
         r_a = kin.matvec(fr.R, (body("x_a"), 0.0, body("h_a") - params.h_H))
         Fa = forces.aero_drag(params.rho, body("cdA"), vH[0] + kin.cross(w, r_a)[0])
         M_a = kin.cross(r_a, (Fa, 0.0, 0.0))  # moment about H
@@ -266,7 +266,7 @@ class TractorSemitrailer(eqx.Module):
     def mass_and_forcing(self, x: State, u: Inputs, params: TruckParams
                          ) -> tuple[Float[AnyArray, "8 8"], Float[AnyArray, " 8"]]:
         """(M_u, f_u): the 8x8 mass matrix and forcing of the generalised speeds
-        (vx, vy, rates of tractor, rates of trailer), `model.md` 2.5 (production form)."""
+        (vx, vy, rates of tractor, rates of trailer), docs/model.md §6.1 (production form, §6.2)."""
         return self._assemble(self._evaluate(x, u, params), x.dtype)
 
     @staticmethod
@@ -292,7 +292,7 @@ class TractorSemitrailer(eqx.Module):
 
     def implicit_form(self, x: State, u: Inputs, params: TruckParams
                       ) -> tuple[Float[AnyArray, "states states"], State]:
-        """(M, f) of the paper's implicit form M x' = f (`model.md` 2.10), n x n and n, from
+        """(M, f) of the paper's implicit form M x' = f (docs/model.md §6.5), n x n and n, from
         one evaluation of the model."""
         ev = self._evaluate(x, u, params)
         M_u, f_u = self._assemble(ev, x.dtype)
@@ -302,7 +302,7 @@ class TractorSemitrailer(eqx.Module):
 
     def mass_matrix(self, x: State, u: Inputs, params: TruckParams
                     ) -> Float[AnyArray, "states states"]:
-        """M of the paper's implicit form (`model.md` 2.10), n x n. It depends on the steering
+        """M of the paper's implicit form (docs/model.md §6.5), n x n. It depends on the steering
         input too, through the wheel speeds sigma / v_x,n of the steered tyres."""
         ev = self._evaluate(x, u, params)
         return self._full_mass(self._assemble(ev, x.dtype)[0], ev, x)
@@ -316,7 +316,7 @@ class TractorSemitrailer(eqx.Module):
     def residual(self, t: RealScalar, x: State, xdot: State, u: Inputs,
                  params: TruckParams) -> State:
         """The paper's implicit residual F(x, x', u, p, t) = M x' - f(x, u, p, t)
-        (`model.md` 2.10; M depends on x, p and the steering, see `mass_matrix`): zero exactly
+        (docs/model.md §6.5; M depends on x, p and the steering, see `mass_matrix`): zero exactly
         when x' is the vector field."""
         M, f = self.implicit_form(x, u, params)
         return M @ xdot - f
@@ -338,7 +338,7 @@ class TractorSemitrailer(eqx.Module):
     # ------------------------------------------------------------ the AD statement (oracle)
     def mass_and_forcing_ad(self, x: State, u: Inputs, params: TruckParams
                             ) -> tuple[Float[AnyArray, "8 8"], Float[AnyArray, " 8"]]:
-        """(M_u, f_u) by Kane's method with automatic differentiation (`model.md` 2.13): the
+        """(M_u, f_u) by Kane's method with automatic differentiation (docs/model.md §6.3): the
         statement of the physics that the production form is checked against (see
         `jaxtruck.model._kane_ad`)."""
         return _kane_ad.mass_and_forcing_ad(self, x, u, params)
