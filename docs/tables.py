@@ -1,0 +1,288 @@
+"""The documentation's tables of measured numbers, made from committed JSON files only:
+
+- `docs/data/bench-suite.json`: written by `python benchmarks/run.py --out FILE`;
+- `docs/data/paper-report.json`: the `report.json` of a full-size `jaxtruck paper` run.
+
+Each table says which file and which command its numbers come from. The site's build hook
+(`docs/hooks.py`) puts a table where a page has the line `<!-- generated: NAME -->`;
+`python docs/tables.py [NAME ...]` prints them (all by default), which is how a new JSON is
+checked before it is committed.
+"""
+
+import json
+import sys
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+
+
+DATA = Path(__file__).resolve().parent / "data"
+BENCH = DATA / "bench-suite.json"
+PAPER = DATA / "paper-report.json"
+
+
+@cache
+def _load(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def _g(x: float | None, digits: int = 2) -> str:
+    """A number to `digits` significant digits, thousands spaced (1 234), or a dash."""
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    if abs(x) >= 1000:
+        return f"{x:,.0f}".replace(",", " ")
+    if x == 0 or 1e-3 <= abs(x):
+        return f"{x:.{digits}g}" if abs(x) < 10 ** digits else f"{x:.0f}"
+    return f"{x:.{max(digits - 1, 0)}e}"
+
+
+def _ms(seconds: float | None) -> str:
+    return "-" if seconds is None else _g(1e3 * seconds, 3)
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _source(path: Path, command: str, date: str | None) -> str:
+    when = f", {date}" if date else ""
+    return f"*From `docs/data/{path.name}`, written by `{command}`{when}.*"
+
+
+# ------------------------------------------------------------------ the paper's report
+def paper_run() -> str:
+    r = _load(PAPER)
+    m = r["meta"]
+    v = m["versions"]
+    counts: dict[str, int] = {}
+    for c in r["claims"]:
+        counts[c["verdict"]] = counts.get(c["verdict"], 0) + 1
+    verdicts = ", ".join(f"{n} {k}" for k, n in counts.items())
+    rows = [[stage, _g(t, 3)] for stage, t in m["timings_s"].items()]
+    return "\n".join([
+        f"- command: `{m.get('command', 'jaxtruck paper')}` ({m['size']} size, seed 0)",
+        f"- machine: {m['machine']}, devices {', '.join(m['devices'])}",
+        f"- versions: jaxtruck {v.get('jaxtruck')}, JAX {v.get('jax')}, Diffrax "
+        f"{v.get('diffrax')}" + (f", commit `{v['commit'][:10]}`" if v.get("commit") else ""),
+        f"- the paper's {len(r['claims'])} claims: {verdicts}",
+        "",
+        _table(["stage", "wall time [s]"], rows),
+        "",
+        "The stages run side by side in worker processes (`--jobs`), so the total is less "
+        "than their sum.",
+        "",
+        _source(PAPER, m.get("command", "jaxtruck paper"), m.get("date")),
+    ])
+
+
+def paper_claims() -> str:
+    r = _load(PAPER)
+    rows = [[f"`{c['id']}`", c["where"], c["jaxtruck"].replace("|", "\\|"),
+             f"**{c['verdict']}**"] for c in r["claims"]]
+    out = [_table(["claim", "paper", f"jaxtruck ({r['meta']['size']} size)", "verdict"], rows),
+           "", "What each claim says, and how jaxtruck turns it into a number and a verdict:", ""]
+    for c in r["claims"]:
+        out += [f'??? note "`{c["id"]}` ({c["where"]})"', "",
+                f"    **The paper:** {c['paper']}", "",
+                f"    **Measured as:** {c['how']}", ""]
+    out.append(_source(PAPER, r["meta"].get("command", "jaxtruck paper"), r["meta"].get("date")))
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------ the benchmark suite
+def _bench() -> dict:
+    return _load(BENCH)
+
+
+def _bench_source() -> str:
+    m = _bench()["machine"]
+    return _source(BENCH, m.get("command", "python benchmarks/run.py"), m.get("date"))
+
+
+def bench_machine() -> str:
+    m = _bench()["machine"]
+    return "\n".join([
+        f"- command: `{m.get('command', 'python benchmarks/run.py')}`"
+        + (f", {m['date']}" if m.get("date") else ""),
+        f"- machine: {m['processor']}, {m['cpu_count']} cores, {m['platform']}; "
+        f"{m['devices']} host device(s) of kind {m['device_kind']}, {m['dtype']}",
+        f"- versions: jaxtruck {m['jaxtruck']}, JAX {m['jax']}, Diffrax {m['diffrax']}, "
+        f"Equinox {m['equinox']}, Python {m['python']}",
+        f"- XLA_FLAGS: `{m['xla_flags']}`" if m.get("xla_flags") else "- XLA_FLAGS: none",
+        "",
+        _bench_source(),
+    ])
+
+
+def _t(row: dict) -> str:
+    """Median (minimum) in ms of a timed row."""
+    if "median_s" not in row:
+        return "-"
+    mn = f" ({_ms(row['min_s'])})" if "min_s" in row else ""
+    return _ms(row["median_s"]) + mn
+
+
+def _skipped(rows: dict) -> list[str]:
+    return [f"{k}: {v}" for k, v in rows.items() if isinstance(v, str)]
+
+
+def _with_source(text: str, rows: dict | None = None) -> str:
+    notes = _skipped(rows or {})
+    extra = ["", "Skipped: " + "; ".join(notes) + "."] if notes else []
+    return "\n".join([text, *extra, "", _bench_source()])
+
+
+def bench_single_ladder() -> str:
+    rows = _bench()["single"]["ladder"]
+    out = []
+    for name, r in rows.items():
+        if isinstance(r, str):
+            continue
+        work = (f"{r['steps']} steps" if "steps" in r else
+                f"{r['rhs_calls']} rhs calls" if "rhs_calls" in r else "")
+        comp = r.get("compile_s", r.get("build_and_compile_s"))
+        out.append([name, _g(r["error"]), _t(r), work, _g(comp)])
+    return _with_source(_table(["tool and setting", "error", "time [ms], median (min)",
+                                "work", "compile or build [s]"], out), rows)
+
+
+def bench_single_matched() -> str:
+    out = []
+    for budget, table in _bench()["single"]["matched"].items():
+        for tool, r in sorted(table.items(), key=lambda kv: kv[1]["median_s"]):
+            out.append([budget, tool, f"`{r['setting']}`", _ms(r["median_s"]), _g(r["error"]),
+                        _g(r.get("ratio_to_cvodes")) + ("x" if "ratio_to_cvodes" in r else "")])
+    return _with_source(_table(["error budget", "tool", "fastest setting within it",
+                                "time [ms]", "error", "time / CVODES"], out))
+
+
+def bench_window() -> str:
+    rows = _bench()["window"]
+    ndev = _bench()["machine"]["devices"]
+    out = []
+    for name, r in rows.items():
+        if isinstance(r, str) or not name.startswith("jaxtruck") or not name.endswith(
+                ", 1 device(s)"):
+            continue
+        base = name.removesuffix(", 1 device(s)")
+        many = rows.get(f"{base}, {ndev} device(s)", {})
+        speedup = (f"{r['median_s'] / many['median_s']:.2f}x" if "median_s" in many
+                   and "median_s" in r else "-")
+        out.append([base, _t(r), _t(many), speedup, _g(r["error"]),
+                    f"{r['steps_max']} / {r['steps_mean']:.1f}",
+                    str(max(r.get("compiles_next_window", 0),
+                            many.get("compiles_next_window", 0)))])
+    for name, r in rows.items():
+        if isinstance(r, str) or name.startswith("jaxtruck"):
+            continue
+        out.append([name, "-" if "casadi" in name else _t(r),
+                    _t(r) if "casadi" in name else "-", "-", _g(r.get("error")), "-", "-"])
+    return _with_source(_table(
+        ["case", "1 device [ms]", f"{ndev} devices [ms]", "speed-up", "error",
+         "steps max / mean", "compiles on a new window"], out), rows)
+
+
+def bench_throughput() -> str:
+    rows = _bench()["throughput"]
+    out = [[n, _g(r["jaxtruck_per_s"], 3), _g(r["jaxtruck_diffrax_loop_per_s"], 3),
+            _g(r.get("casadi_per_s"), 3),
+            _g(r.get("ratio_jaxtruck_over_casadi")) + ("x" if "casadi_per_s" in r else ""),
+            _g(r["jaxtruck_first_s"])] for n, r in rows.items()]
+    return _with_source(_table(
+        ["N", "jaxtruck RK4 scan [rollouts/s]", "jaxtruck RK4, Diffrax loop [/s]",
+         "CasADi C RK4 map [/s]", "scan / CasADi", "first call, compile included [s]"], out))
+
+
+def bench_sensitivities() -> str:
+    rows = _bench()["sensitivities"]
+    out = [[name, _t(r), _g(r.get("ratio_to_rollout")) + "x", _g(r.get("error")),
+            _g(r.get("compile_s"))] for name, r in rows.items()
+           if "ratio_to_rollout" in r]
+    return _with_source(_table(["case", "time [ms], median (min)", "time / own rollout",
+                                "error", "compile [s]"], out), rows)
+
+
+def bench_pem() -> str:
+    rows = _bench()["pem"]
+    out = [[name, _t(r), _g(r.get("ratio_to_loss")) + "x", _g(r.get("compile_s"))]
+           for name, r in rows.items() if not isinstance(r, str)]
+    return _with_source(_table(["case", "time [ms], median (min)", "time / loss",
+                                "compile [s]"], out), rows)
+
+
+def bench_flops() -> str:
+    f = _bench()["flops"]
+    out = [[name, f"{r['rhs_evaluations']:,}".replace(",", " "),
+            _g(r["flops_per_s"] / 1e9, 3), f"{100 * r['fraction_of_peak']:.1f} %"]
+           for name, r in f["cases"].items()]
+    head = (f"XLA counts {_g(f['rhs_flops'], 4)} flops and {_g(f['rhs_transcendentals'], 3)} "
+            f"transcendentals per `rhs` call; the measured DGEMM peak is "
+            f"{_g(f['dgemm_peak_flops_per_s'] / 1e9, 3)} GFLOP/s, whose bound on the RK4 window "
+            f"would be {_g(f['ideal_rollouts_per_s'], 3)} rollouts/s.")
+    return _with_source(head + "\n\n" + _table(
+        ["window case", "rhs evaluations", "GFLOP/s", "of the peak"], out))
+
+
+def bench_float32() -> str:
+    rows = _bench()["float32"]
+    if "failed" in rows:
+        return _with_source(f"The float32 run failed: {rows['failed']}")
+    f64 = _bench()["window"]
+    out = []
+    for name, r in rows.items():
+        twin = f64.get(name.removesuffix(", float32"), {})
+        ratio = (f"{twin['median_s'] / r['median_s']:.2f}x" if "median_s" in twin else "-")
+        out.append([name, _t(r), ratio, _g(r.get("error_vs_float64_reference")),
+                    _g(r.get("compile_s"))])
+    return _with_source(_table(["case", "time [ms], median (min)", "speed-up over float64",
+                                "error against the float64 reference", "compile [s]"], out))
+
+
+def bench_compile() -> str:
+    b = _bench()
+    out = []
+    for case in ("single", "window", "sensitivities", "pem"):
+        rows = b[case]["ladder"] if case == "single" else b[case]
+        cs = [r["compile_s"] for n, r in rows.items()
+              if isinstance(r, dict) and "compile_s" in r and n.startswith("jaxtruck")]
+        if cs:
+            out.append([case, f"{_g(min(cs))}-{_g(max(cs))}", str(len(cs))])
+    text = _table(["cases", "compile [s], fastest-slowest", "entry points"], out)
+    cache = b.get("compile_cache")
+    if cache:
+        text += "\n\n" + _table(
+            ["persistent compilation cache (a fresh process)", "first call [s]"],
+            [[k, _g(v, 3)] for k, v in cache.items() if k != "cache_files"])
+    return _with_source(text)
+
+
+TABLES: dict[str, Callable[[], str]] = {
+    "paper-run": paper_run,
+    "paper-claims": paper_claims,
+    "bench-machine": bench_machine,
+    "bench-single-ladder": bench_single_ladder,
+    "bench-single-matched": bench_single_matched,
+    "bench-window": bench_window,
+    "bench-throughput": bench_throughput,
+    "bench-sensitivities": bench_sensitivities,
+    "bench-pem": bench_pem,
+    "bench-flops": bench_flops,
+    "bench-float32": bench_float32,
+    "bench-compile": bench_compile,
+}
+NAMES = tuple(TABLES)
+
+
+def make(name: str) -> str:
+    """The table `name` as Markdown (`KeyError` for an unknown name)."""
+    return TABLES[name]()
+
+
+if __name__ == "__main__":
+    for name in sys.argv[1:] or NAMES:
+        print(f"<!-- {name} -->\n{make(name)}\n")
