@@ -73,7 +73,7 @@ from baselines import scipy_baseline as sb  # noqa: E402
 from baselines.equations import jaxtruck_parameters  # noqa: E402
 
 import jaxtruck as jt  # noqa: E402
-from jaxtruck.sensitivity import PAPER_PARAMETERS as FREE  # noqa: E402
+from jaxtruck.model import PAPER_PARAMETERS as FREE  # noqa: E402
 from jaxtruck.sim import RK4  # noqa: E402
 from jaxtruck.uncertainty import parameter_sets, rollout  # noqa: E402
 

@@ -3,20 +3,21 @@ computation of the process): call `configure_host` before that. Importing jaxtru
 start the backend, so `import jaxtruck; jaxtruck.configure_host(2)` works at the top of a
 script or notebook. The CLI and the benchmarks call it for you.
 
-Two settings matter for this workload (measured on the 2-core development machine,
-`benchmarks/README.md`):
+Two settings matter for this workload (their effect is measured by the benchmark suite,
+`python benchmarks/run.py`; see the performance page of the documentation):
 
 - **Host devices.** One XLA CPU device runs a batch on one core; splitting the host into N
-  devices (`--xla_force_host_platform_device_count=N`) lets `ensemble.rollout` shard a batch
-  over them: 1.5-1.9x on 2 cores.
+  devices (`--xla_force_host_platform_device_count=N`) lets `uncertainty.rollout` shard a batch
+  over them.
 - **Small dots outside YNNPACK.** The model stores the values many kernels read with a product
   by a small identity matrix (`model._materialise`), about eight per evaluation. XLA's CPU
   backend hands every dot to a YNNPACK fusion by default, whose per-call overhead dominates a
   2 x 2 product; with `--xla_cpu_experimental_ynn_fusion_type=` (empty: no YNNPACK fusions)
-  XLA emits them itself: the paper's window 1.2-1.3x faster, the ensemble throughput 1.2x,
-  with the same states (no difference at all in the window; `tests/test_host.py` checks
-  1e-12). The flag is experimental in XLA, so it is set only when this jaxlib knows it (an
-  unknown flag aborts the process).
+  XLA emits them itself: the paper's window 1.2-1.3x faster, the ensemble throughput 1.2x on
+  2 cores (`python benchmarks/run.py` against the same with `--ynn-dots`), with the same
+  states (no difference at all in the window; `tests/test_host.py` checks 1e-12). The flag
+  is experimental in XLA, so it is set only when this jaxlib knows it (an unknown flag
+  aborts the process).
 """
 
 import mmap

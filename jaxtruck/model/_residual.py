@@ -126,14 +126,13 @@ class SaturationResidual(AbstractTyreModel):
     at `fz_min` in u (a lifted wheel, F_z = 0, keeps finite gradients).
 
     Fit it with a small ridge (`fit(..., weight_decay=1e-2)`): the weights of knots that
-    few samples reach are otherwise poorly determined, and they swing (the guide's estimation
-    section).
+    few samples reach are otherwise poorly determined, and they swing (docs/guide/hybrid.md).
 
     Why this form and not an MLP on the slip (`TyreResidual`): the tyre force is a function of
     slip and load that the similarity method normalises to one curve of u, and a spline with
     fixed knots and a ridge on its slope changes goes on straight where the data end instead
     of wherever a tanh network bends; with it the hybrid gains on held-out runs where the MLPs
-    lost (the guide's estimation section)."""
+    lost (docs/guide/hybrid.md, docs/design-notes.md)."""
 
     base: AbstractTyreModel
     w: Float[AnyArray, " knots"]  # [-] minus the slope changes of g(u) at the knots

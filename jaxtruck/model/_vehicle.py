@@ -68,8 +68,9 @@ def _materialise(*arrays) -> tuple[jax.Array, ...]:
     offsets, rotated inertias, bias accelerations, spring forces, wheel speeds, normal loads)
     that doubled the flops of a batched call. A product with the identity is a `dot`, which XLA
     does not fuse, so consumers read the stored values instead. (`lax.optimization_barrier`
-    does not survive XLA's CPU pipeline here.) XLA's count per call: 6.7 k flops and 452
-    transcendentals before, 4.0 k and 28 after. Same shapes in, tuple out."""
+    does not survive XLA's CPU pipeline here.) XLA's count per call
+    (`python benchmarks/bench_model.py`): 6.7 k flops and 452 transcendentals before, 3.9 k
+    and 28 after. Same shapes in, tuple out."""
     if len(arrays) == 1:  # (a dot with a 1x1 identity would be simplified to a multiply)
         v = arrays[0]
         return (v @ jnp.eye(v.shape[-1], dtype=v.dtype),)
