@@ -40,6 +40,7 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
+      toc_depth: 3
   - pymdownx.arithmatex:
       generic: true
   - pymdownx.details
@@ -49,6 +50,9 @@ markdown_extensions:
   - pymdownx.snippets:
       base_path: ["."]
       check_paths: true
+
+extra_css:
+  - stylesheets/extra.css
 
 extra_javascript:
   - javascripts/mathjax.js
@@ -75,7 +79,9 @@ plugins:
             show_signature_annotations: true
             separate_signature: true
             signature_crossrefs: false
-            show_if_no_docstring: true
+            show_if_no_docstring: false
+            show_symbol_type_heading: true
+            show_symbol_type_toc: true
             merge_init_into_class: true
             members_order: source
             filters: ["!^_"]

@@ -79,6 +79,12 @@ def _home(g, name: str) -> str:
     return target.parent.path.removeprefix("jaxtruck.")
 
 
+def _line(g, name: str) -> int:
+    member = g.members[name]
+    target = member.final_target if member.is_alias else member
+    return target.lineno or 0
+
+
 def _first_paragraph(doc: str | None) -> str:
     return (doc or "").strip().split("\n\n")[0].replace("\n", " ")
 
@@ -90,6 +96,8 @@ def subpackage_page(pkg, sub: str) -> str:
     groups: dict[str, list[str]] = {}
     for name in public_names(runtime):
         groups.setdefault(_home(g, name), []).append(name)
+    for names in groups.values():  # in the order of the defining module's source
+        names.sort(key=lambda n: _line(g, n))
     out = [f"# jaxtruck.{sub}", "", f"::: jaxtruck.{sub}", "    options:",
            "      show_root_heading: false", "      members: false", ""]
     order = list(TITLES)

@@ -107,8 +107,7 @@ def _bench_source() -> str:
 def bench_machine() -> str:
     m = _bench()["machine"]
     return "\n".join([
-        f"- command: `{m.get('command', 'python benchmarks/run.py')}`"
-        + (f", {m['date']}" if m.get("date") else ""),
+        f"- command: `{m.get('command', 'python benchmarks/run.py')}`",
         f"- machine: {m['processor']}, {m['cpu_count']} cores, {m['platform']}; "
         f"{m['devices']} host device(s) of kind {m['device_kind']}, {m['dtype']}",
         f"- versions: jaxtruck {m['jaxtruck']}, JAX {m['jax']}, Diffrax {m['diffrax']}, "

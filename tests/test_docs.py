@@ -9,10 +9,12 @@ from pathlib import Path
 
 import pytest
 
+
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 sys.path.insert(0, str(ROOT / "docs"))
 import tables  # noqa: E402
+
 
 MAIN_JOB = "python3 -m venv .venv && .venv/bin/pip install . && .venv/bin/jaxtruck paper --quick"
 TESTS = ('python3 -m venv .venv && .venv/bin/pip install ".[test]" && '
@@ -124,7 +126,7 @@ def test_the_residue_check_lets_ordinary_words_pass(line):
 OLD_MODULES = ("params", "state", "kinematics", "tyres", "forces", "residual", "paths",
                "controllers", "scenarios", "solvers", "distributions", "ensemble",
                "propagation", "sensitivity", "warning", "adaptation", "report", "host")
-OLD_IMPORT = re.compile(r"(?:from|import) jaxtruck\.(?:%s)\b" % "|".join(OLD_MODULES))
+OLD_IMPORT = re.compile(r"(?:from|import) jaxtruck\.(?:" + "|".join(OLD_MODULES) + r")\b")
 
 
 def test_the_repository_uses_no_deprecated_module_path():

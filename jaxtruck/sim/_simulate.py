@@ -44,7 +44,7 @@ class PathOutputs(eqx.Module):
 
     - `s`: arc length of the tractor CoG along the path [m];
     - `lateral`: signed lateral deviation of the (tractor, trailer) CoG from the path [m],
-      > 0 to the left;
+      positive to the left;
     - `lane_margin`: distance of the outermost outline corner of (tractor, trailer) to the lane
       edge [m] (the lane is the path +- lane_width / 2); < 0 is a lane departure.
     """
