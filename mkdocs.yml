@@ -114,12 +114,12 @@ nav:
       - jaxtruck: api/jaxtruck.md
       - jaxtruck.model: api/model.md
       - jaxtruck.sim: api/sim.md
+      - jaxtruck.io: api/io.md
       - jaxtruck.uncertainty: api/uncertainty.md
       - jaxtruck.safety: api/safety.md
       - jaxtruck.estimation: api/estimation.md
-      - jaxtruck.io: api/io.md
-      - jaxtruck.paper: api/paper.md
       - jaxtruck.plotting: api/plotting.md
+      - jaxtruck.paper: api/paper.md
       - jaxtruck.cli: api/cli.md
   - Examples:
       - examples/01_quick_start.ipynb

@@ -26,8 +26,8 @@ sys.path.insert(0, str(ROOT / "docs"))
 import tables  # noqa: E402
 
 
-SUBPACKAGES = ("model", "sim", "uncertainty", "safety", "estimation", "io", "paper",
-               "plotting", "cli")
+SUBPACKAGES = ("model", "sim", "io", "uncertainty", "safety", "estimation", "plotting",
+               "paper", "cli")  # the flow of data: each uses only those before it
 # section titles of the defining modules, in the order of the pages; a module not named here
 # comes last, titled by its file name
 TITLES = {

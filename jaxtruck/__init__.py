@@ -9,8 +9,10 @@ The layout follows the flow of data, each part using only those before it:
   sensitivities;
 - `jaxtruck.safety`: indicators, warning levels, speed adaptation;
 - `jaxtruck.estimation`: the prediction-error method;
+- `jaxtruck.plotting`: figures from results (the only importer of matplotlib; it uses only
+  `model` and `io`);
 - `jaxtruck.paper`: the paper's studies, claims and the runner of `jaxtruck paper`;
-- `jaxtruck.plotting` (matplotlib) and `jaxtruck.cli`: the faces.
+- `jaxtruck.cli`: the command line.
 
 What the subpackages and this module export is the API; `_private` modules may change.
 """
