@@ -21,6 +21,7 @@ theme:
     - content.code.copy
     - search.suggest
     - toc.follow
+    - toc.integrate
   palette:
     - scheme: default
       primary: blue grey
