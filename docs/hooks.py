@@ -72,17 +72,19 @@ def _package():
                        resolve_external=False)
 
 
+def _target(g, name: str):
+    """The object `g.name` stands for (through re-exports)."""
+    member = g.members[name]
+    return member.final_target if member.is_alias else member
+
+
 def _home(g, name: str) -> str:
     """Dotted path (below `jaxtruck.`) of the module that defines `g.name`."""
-    member = g.members[name]
-    target = member.final_target if member.is_alias else member
-    return target.parent.path.removeprefix("jaxtruck.")
+    return _target(g, name).parent.path.removeprefix("jaxtruck.")
 
 
 def _line(g, name: str) -> int:
-    member = g.members[name]
-    target = member.final_target if member.is_alias else member
-    return target.lineno or 0
+    return _target(g, name).lineno or 0
 
 
 def _first_paragraph(doc: str | None) -> str:
