@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._types import AnyArray, Float, Inputs, InputsLike, RealScalar, State, StateLike
+from .._types import AnyArray, Bool, Float, Inputs, InputsLike, RealScalar, State, StateLike
 from . import _forces as forces, _kane_ad, _kinematics as kin
 from ._layout import StationLayout
 from ._params import TRACTOR, TRAILER, TruckParams
@@ -335,6 +335,16 @@ class TractorSemitrailer(eqx.Module):
         return Outputs(Fz=ev.fz, Fy=ev.fy, LTR=ltr, ay=ay, articulation=ev.yaw[0] - ev.yaw[1],
                        hitch_x=hx, hitch_y=hy, lift_off=(ev.fz_raw <= 0).astype(x.dtype),
                        low_speed=jnp.any(ev.vx_n < self.v_min).astype(x.dtype))
+
+    def regime_flags(self, x: State, u: Inputs, params: TruckParams
+                     ) -> tuple[Bool[AnyArray, " stations"], Bool[AnyArray, ""]]:
+        """Where the state lies outside the regime the model is made for: per tyre station,
+        whether its normal load has reached zero (the wheel has lifted off: the contact
+        cannot pull, and the linear tyre and the normal-load equations no longer hold), and
+        whether a wheel's longitudinal speed is below `v_min` (the tyre's low-speed floor).
+        The same flags as `outputs`' `lift_off` and `low_speed`, without the accelerations."""
+        ev = self._evaluate(x, u, params)
+        return ev.fz_raw <= 0, jnp.any(ev.vx_n < self.v_min)
 
     # ------------------------------------------------------------ the AD statement (oracle)
     def mass_and_forcing_ad(self, x: State, u: Inputs, params: TruckParams

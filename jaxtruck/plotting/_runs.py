@@ -32,6 +32,7 @@ def plot_trajectory(cols: dict[str, np.ndarray], title: str = ""):
         ax[2, 0].plot(t, cols["LTR_s"], label="semitrailer")
         ax[2, 0].axhline(1.0, color="k", lw=0.8, ls="--")
         ax[2, 0].set(xlabel="time [s]", ylabel="load-transfer ratio [-]", ylim=(-0.1, 1.1))
+        mark_regime_exits([ax[2, 0], *ax[:2].ravel()], cols)
         ax[2, 0].legend()
         ax[2, 1].plot(cols["x_t"], cols["y_t"], label="tractor CoG")
         ax[2, 1].plot(cols["x_s"], cols["y_s"], label="semitrailer CoG")
@@ -42,6 +43,31 @@ def plot_trajectory(cols: dict[str, np.ndarray], title: str = ""):
         if title:
             fig.suptitle(title)
     return fig
+
+
+def _spans(t, flag):
+    """(start, end) [s] of each run of True in `flag`."""
+    f = np.concatenate([[False], np.asarray(flag, bool), [False]])
+    edges = np.flatnonzero(np.diff(f.astype(int)))
+    return [(t[a], t[min(b, len(t) - 1)]) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def mark_regime_exits(axes, cols: dict[str, np.ndarray]) -> None:
+    """Shade, on every time axis of `axes`, where the run left the model's regime: a wheel
+    lifted off (any `lift_off_*` column; red) or a wheel's speed fell below the tyre's floor
+    (`low_speed`; grey)."""
+    t = cols["t"]
+    lift = [v for k, v in cols.items() if k.startswith("lift_off_")]
+    kinds = []
+    if lift:
+        kinds.append((np.any(np.stack(lift) > 0.5, axis=0), "C3", "wheel lift-off"))
+    if "low_speed" in cols:
+        kinds.append((np.asarray(cols["low_speed"]) > 0.5, "0.5", "low speed"))
+    for i, a in enumerate(axes):
+        for flag, color, label in kinds:
+            for k, (t0, t1) in enumerate(_spans(t, flag)):
+                a.axvspan(t0, t1, color=color, alpha=0.12, lw=0,
+                          label=label if i == 0 and k == 0 else None)
 
 
 def _outline(hx, hy, yaw, x_front, x_rear, width):
@@ -97,14 +123,18 @@ def plot_closed_loop(cols: dict[str, np.ndarray], path_xy: tuple[np.ndarray, np.
             ("lane margin [m]", [(cols["lane_margin_t"], "tractor"),
                                  (cols["lane_margin_s"], "semitrailer")]),
         ]
+        axes = []
         for i, (label, series) in enumerate(panels):
             a = fig.add_subplot(gs[1 + i // 2, i % 2])
+            axes.append(a)
             for y, name in series:
                 a.plot(t, y, label=name or None)
             a.set(xlabel="time [s]", ylabel=label)
             if label.startswith("lane"):
                 a.axhline(0.0, color="k", lw=0.8, ls="--")
-            if any(name for _, name in series):
+        mark_regime_exits(axes[3:4] + axes[:3] + axes[4:], cols)
+        for a, (_, series) in zip(axes, panels):
+            if any(name for _, name in series) or a is axes[3]:
                 a.legend()
         if title:
             fig.suptitle(title)

@@ -40,6 +40,11 @@ from ._paths import (
     lane_change as lane_change,
     straight as straight,
 )
+from ._regime import (
+    REGIME_EXITS as REGIME_EXITS,
+    RegimeExits as RegimeExits,
+    regime_exits as regime_exits,
+)
 from ._routes import ScenarioError as ScenarioError
 from ._run import ScenarioRun as ScenarioRun, run_scenario as run_scenario
 from ._scenario import (

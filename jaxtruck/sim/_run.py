@@ -4,6 +4,7 @@ named arrays of the `simulate` layout (`arrays`), their units and a `summary`.""
 import dataclasses
 import time
 
+import diffrax as dfx
 import jax
 import numpy as np
 
@@ -17,6 +18,7 @@ from ..model import (
     state_units,
 )
 from ._config import SolveConfig
+from ._regime import RegimeExits, regime_exits
 from ._scenario import Scenario
 from ._simulate import PATH_OUTPUT_UNITS, Trajectory, simulate, trajectory_columns
 
@@ -33,7 +35,21 @@ class ScenarioRun:
 
     @property
     def success(self) -> bool:
+        """The solve succeeded (whether or not the run left the model's regime)."""
         return bool(self.trajectory.success)
+
+    @property
+    def exits(self) -> RegimeExits:
+        """Where the run left the model's regime (wheel lift-off, low speed, reversing)."""
+        return regime_exits(self.trajectory, self.params)
+
+    @property
+    def outcome(self) -> str:
+        """`ok`, `FAILED` (the solve), or `left the model's regime` (solved, with a wheel
+        lift-off, low speed or reversing: see `exits`)."""
+        if not self.success:
+            return "FAILED"
+        return "ok" if not self.exits.describe(self.params) else "left the model's regime"
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The `simulate` npz layout: t, every state, input and output by name, and on a
@@ -57,12 +73,17 @@ class ScenarioRun:
         return units
 
     def summary(self) -> dict:
-        """JSON-ready numbers: success, solver steps, speed range [km/h], peak |LTR|, and on a
-        closed-loop scenario the tractor's lateral deviation (RMS, max) [m]."""
+        """JSON-ready numbers: success, the outcome and the regime exits (`RegimeExits.summary`:
+        first lift-off per station, low speed, reversing [s]), solver steps, speed range
+        [km/h], peak |LTR|, and on a closed-loop scenario the tractor's lateral deviation (RMS,
+        max) [m]."""
         tr, cols = self.trajectory, trajectory_columns(self.trajectory, self.params)
+        exits = self.exits
         out = {"scenario": self.scenario.name, "success": self.success,
+               "outcome": self.outcome, "regime": exits.summary(self.params),
+               "regime_exits": exits.describe(self.params),
                "num_steps": int(tr.num_steps), "num_rejected_steps": int(tr.num_rejected_steps),
-               "result": "successful" if self.success else str(tr.result),
+               "result": _result(tr),
                "seconds": self.seconds, "speed_kmh": [float(cols["vx"].min() * 3.6),
                                                       float(cols["vx"].max() * 3.6)],
                "peak_abs_LTR": float(max(abs(cols["LTR_t"]).max(), abs(cols["LTR_s"]).max()))}
@@ -71,6 +92,17 @@ class ScenarioRun:
             out["lateral_t_m"] = {"rms": float(np.sqrt(np.mean(lat**2))),
                                   "max": float(np.abs(lat).max())}
         return out
+
+
+def _result(tr: Trajectory) -> str:
+    """The solve's outcome in words."""
+    if bool(tr.success):
+        return "successful"
+    if tr.result == dfx.RESULTS.max_steps_reached:
+        return "the maximum number of solver steps was reached"
+    if tr.result == dfx.RESULTS.successful:
+        return "a state became non-finite"
+    return "the solver failed (step size too small or another diffrax error)"
 
 
 def run_scenario(scenario: Scenario, params: TruckParams, *,

@@ -81,10 +81,12 @@ class Protocol(eqx.Module):
 
     def run_models(self, names: Sequence[str], values, windows: np.ndarray, *, summary,
                    chunk_size: int = 512, progress: bool = False,
-                   devices: Sequence | None = None, solve: SolveConfig | None = None):
+                   devices: Sequence | None = None, solve: SolveConfig | None = None,
+                   regime: list | None = None):
         """The models `values` `(N, P)` (of the parameters `names`) in the windows `windows`,
         one `rollout` of W N members; returns `(summary tree (W, N, ...), status (W, N))`.
-        `chunk_size`, `progress`, `devices`, `solve` as in `rollout`."""
+        `chunk_size`, `progress`, `devices`, `solve` as in `rollout`; the members' regime
+        exits (`Ensemble.regime`, `(W, N)`) are appended to the list `regime` if given."""
         W, N = len(windows), values.shape[0]
         theta = jnp.broadcast_to(values, (W, N, values.shape[1])).reshape(W * N, -1)
         ens = rollout(self.model, self.scenario, parameter_sets(self.params, names, theta),
@@ -93,6 +95,8 @@ class Protocol(eqx.Module):
                       controller=self.replay, summary=summary, chunk_size=chunk_size,
                       progress=progress, devices=devices, solve=solve)
         out = jax.tree.map(lambda a: np.asarray(a).reshape(W, N, *a.shape[1:]), ens.trajectory)
+        if regime is not None:
+            regime.append(ens.regime.reshape(W, N))
         return out, np.asarray(ens.status).reshape(W, N)
 
     def simulate_window(self, params: TruckParams, window, *,
@@ -117,6 +121,21 @@ def make_protocol(scenario: Scenario, params: TruckParams, *,
     """
     solve = solve_config(solve, "make_protocol", legacy)
     model = TractorSemitrailer() if model is None else model
+    steps, n_t = check_windows(scenario, reinit, horizon, dt)
+    run = simulate(model, scenario, params, solve=solve)
+    last = round(scenario.duration / scenario.dt_save) - steps[1]
+    idx = np.arange(0, last + 1, steps[0])
+    t0 = run.t[idx]
+    ts = t0[:, None] + jnp.linspace(0.0, horizon, n_t + 1, dtype=t0.dtype)[None]
+    return Protocol(model=model, scenario=scenario, params=params, run=run,
+                    replay=InputReplay(run.t, run.u, run.u_rate), t0=t0, x0=run.x[idx], ts=ts,
+                    reinit=float(reinit), horizon=float(horizon))
+
+
+def check_windows(scenario: Scenario, reinit: float, horizon: float, dt: float
+                  ) -> tuple[list[int], int]:
+    """The checks of `make_protocol`'s `reinit`, `horizon` and `dt` [s] against the scenario
+    (before anything runs): ([reinit, horizon] in save steps, prediction steps per window)."""
     for name, v in (("reinit", reinit), ("horizon", horizon), ("dt", dt)):
         if not v > 0:
             raise InputError(f"{name} [s] must be > 0, got {v}")
@@ -131,14 +150,7 @@ def make_protocol(scenario: Scenario, params: TruckParams, *,
     n_t = round(horizon / dt)
     if abs(n_t * dt - horizon) > 1e-9:
         raise InputError(f"horizon = {horizon} s must be a multiple of dt = {dt} s")
-    run = simulate(model, scenario, params, solve=solve)
-    last = round(scenario.duration / scenario.dt_save) - steps[1]
-    idx = np.arange(0, last + 1, steps[0])
-    t0 = run.t[idx]
-    ts = t0[:, None] + jnp.linspace(0.0, horizon, n_t + 1, dtype=t0.dtype)[None]
-    return Protocol(model=model, scenario=scenario, params=params, run=run,
-                    replay=InputReplay(run.t, run.u, run.u_rate), t0=t0, x0=run.x[idx], ts=ts,
-                    reinit=float(reinit), horizon=float(horizon))
+    return steps, n_t
 
 
 class Prediction(eqx.Module):
@@ -148,6 +160,8 @@ class Prediction(eqx.Module):
     - `x` `(W, N, T, n)` the sampled models' predictions (NaN where `status` != 0);
     - `nominal` `(W, T, n)` the nominal model's prediction with the same inputs;
     - `status` `(W, N)` per window and sample (codes of `STATUS`), `nominal_status` `(W,)`;
+    - `regime` `(W, N)` where each sample left the model's regime in each window (bits of
+      `REGIME_EXITS`: 1 a wheel lifted off, 2 low speed, 4 reversing; 0 none);
     - `values` `(N, P)` the sampled values of `names` (SI);
     - `lower`, `upper` `(W, T, n)` min and max, `q` `(Q, W, T, n)` the `quantiles` over the
       successful samples.
@@ -166,6 +180,7 @@ class Prediction(eqx.Module):
     names: tuple[str, ...] = eqx.field(static=True)
     state_names: tuple[str, ...] = eqx.field(static=True)
     quantiles: tuple[float, ...] = eqx.field(static=True)
+    regime: Int[np.ndarray, "windows samples"] | None = None
 
     def state(self, name: str) -> Float[np.ndarray, "windows samples time"]:
         """`(W, N, T)` the predictions of the state `name`."""
@@ -178,16 +193,32 @@ class Prediction(eqx.Module):
 
     def summary(self) -> dict:
         """JSON-ready: the largest predicted trailer roll [deg], the samples whose roll
-        exceeds the paper's 4 deg somewhere, the failed samples by reason, and the nominal
-        model's peak trailer roll [deg]."""
+        exceeds the paper's 4 deg somewhere, the failed samples by reason, the sample windows
+        with a wheel lift-off (`lifted`, of W N), and the nominal model's peak trailer roll
+        [deg]."""
         roll = np.degrees(np.nanmax(np.abs(self.state("roll_s")), axis=2))  # (W, N)
         i = self.state_names.index("roll_s")
         return {"peak_trailer_roll_deg_max": float(np.nanmax(roll)),
                 "samples_over_4_deg": int(np.sum(np.nanmax(roll, axis=0) > ROLL_LIMIT_DEG)),
                 "failed": {STATUS[c]: int((self.status == c).sum())
                            for c in np.unique(self.status) if c},
+                "lifted": int(0 if self.regime is None else ((self.regime & 1) > 0).sum()),
                 "nominal_peak_trailer_roll_deg": float(np.degrees(np.abs(
                     self.nominal[..., i]).max()))}
+
+    def describe(self) -> str:
+        """One line: the peak trailer roll against the nominal model's, the samples over the
+        paper's 4 deg, the failed samples and the sample windows with a wheel lift-off."""
+        s = self.summary()
+        line = (f"peak trailer roll {s['peak_trailer_roll_deg_max']:.2f} deg (nominal "
+                f"{s['nominal_peak_trailer_roll_deg']:.2f}), {s['samples_over_4_deg']}/"
+                f"{self.x.shape[1]} samples over {ROLL_LIMIT_DEG:g} deg")
+        if s["failed"]:
+            line += f", failed: {s['failed']}"
+        if s["lifted"]:
+            line += (f"; a wheel lifted off in {s['lifted']} of {self.status.size} sample "
+                     f"windows (outside the model's regime)")
+        return line
 
     def arrays(self, prefix: str = "", states: Sequence[str] | None = None) -> dict:
         """Named NumPy arrays of the `jaxtruck predict` npz layout, every key with `prefix`
@@ -195,6 +226,8 @@ class Prediction(eqx.Module):
         (default all) `<state>` `(W, N, T)`, `min_<state>`, `max_<state>` `(W, T)` and
         `q_<state>` `(Q, W, T)`."""
         out = {f"{prefix}values": self.values, f"{prefix}status": self.status}
+        if self.regime is not None:
+            out[f"{prefix}regime"] = self.regime
         for name in self.state_names if states is None else states:
             i = self.state_names.index(name)
             out[f"{prefix}{name}"] = self.x[..., i]
@@ -251,12 +284,14 @@ def predict(protocol: Protocol, distribution: AbstractDistribution, *, n: int = 
                          f"{distribution.names}, got {values.shape}")
     nominal = protocol.params.values(distribution.names)
     theta = jnp.concatenate([nominal[None], values])  # member 0: the nominal model
+    regime: list = []
     x, status = protocol.run_models(distribution.names, theta, protocol.windows(),
                                     summary=_states, chunk_size=chunk_size, progress=progress,
-                                    devices=devices, solve=solve)
+                                    devices=devices, solve=solve, regime=regime)
     lower, upper, q = envelopes(x[:, 1:], quantiles, status[:, 1:] == 0)
     return Prediction(t0=np.asarray(protocol.t0), t=np.asarray(protocol.t), x=x[:, 1:],
                       nominal=x[:, 0], status=status[:, 1:], nominal_status=status[:, 0],
                       values=np.asarray(values),
                       lower=lower, upper=upper, q=q, names=distribution.names,
-                      state_names=protocol.state_names, quantiles=tuple(quantiles))
+                      state_names=protocol.state_names, quantiles=tuple(quantiles),
+                      regime=regime[0][:, 1:])

@@ -31,7 +31,16 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from .._errors import InputError
 from .._types import AnyArray, Bool, FloatLike, Int
 from ..model import TractorSemitrailer, TruckParams
-from ..sim import AbstractController, Scenario, SolveConfig, Trajectory, check_fixed_steps, simulate
+from ..sim import (
+    AbstractController,
+    RegimeExits,
+    Scenario,
+    SolveConfig,
+    Trajectory,
+    check_fixed_steps,
+    regime_exits,
+    simulate,
+)
 from ..sim._config import solve_config
 
 
@@ -47,14 +56,36 @@ AXIS = "samples"  # the mesh axis the sample dimension is sharded over
 
 class Ensemble(eqx.Module):
     """The result of `rollout`: `trajectory` (a `Trajectory`, or what `summary` returned, with a
-    leading sample axis; NaN for failed samples) and `status` `(N,)` (codes of `STATUS`)."""
+    leading sample axis; NaN for failed samples), `status` `(N,)` (codes of `STATUS`) and
+    `exits` (a `RegimeExits` with a sample axis: where each sample left the model's regime,
+    a wheel lift-off above all; `regime` `(N,)` packs them into bits of `REGIME_EXITS`)."""
 
     trajectory: Any
     status: Int[np.ndarray, " samples"] | Int[AnyArray, " samples"]
+    exits: RegimeExits | None = None
 
     @property
     def success(self) -> Bool[np.ndarray, " samples"] | Bool[AnyArray, " samples"]:
+        """The samples whose solve succeeded (`status` 0), in the model's regime or not."""
         return self.status == 0
+
+    @property
+    def regime(self) -> Int[np.ndarray, " samples"]:
+        """`(N,)` bits of `REGIME_EXITS` per sample (0: stayed in the regime; failed samples
+        0)."""
+        if self.exits is None:
+            return np.zeros(np.shape(self.status), np.int32)
+        return np.where(self.success, np.asarray(self.exits.code), 0)
+
+    @property
+    def in_regime(self) -> Bool[np.ndarray, " samples"]:
+        """The samples that succeeded and never left the model's regime."""
+        return np.asarray(self.success) & (self.regime == 0)
+
+    @property
+    def lifted(self) -> Bool[np.ndarray, " samples"]:
+        """The samples in which a wheel lifted off."""
+        return (self.regime & 1) > 0
 
     def failures(self) -> dict[int, str]:
         """{sample index: why it failed} for every failed sample."""
@@ -136,8 +167,9 @@ def _batch(mesh, model, scenario, controller, packing, packed, valid, x0, ts, so
                             controller=controller, throw=False, validate=False,
                             outputs=outputs)
             status = status_code(traj, ok)
+            exits = regime_exits(traj, p, model)
             out = traj if summary is None else summary(traj, p)
-            return _mask(out, status != 0), status
+            return _mask(out, status != 0), status, _mask(exits, status != 0)
 
         return jax.vmap(one)(packed, valid, x0, ts)
 
@@ -284,6 +316,6 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
                              x0_c, ts_c, solve, outputs, summary))
         parts.append(jax.tree.map(lambda a: a[:min(chunk, n - start)], out))
         bar(min(start + chunk, n))
-    traj, status = (parts[0] if len(parts) == 1 else
-                    jax.tree.map(lambda *a: np.concatenate(a), *parts))
-    return Ensemble(trajectory=traj, status=status)
+    traj, status, exits = (parts[0] if len(parts) == 1 else
+                           jax.tree.map(lambda *a: np.concatenate(a), *parts))
+    return Ensemble(trajectory=traj, status=status, exits=exits)

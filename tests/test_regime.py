@@ -1,0 +1,90 @@
+"""Leaving the model's regime is an outcome of a run: wheel lift-off per tyre station (checked
+against the saved normal loads and by mirror symmetry), low speed and reversing, the same in
+a single run (from its outputs) and in an ensemble (from `regime_flags`)."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxtruck as jt
+from jaxtruck.sim import REGIME_EXITS, Ramp, ramp_steer, regime_exits, trajectory_columns
+from jaxtruck.uncertainty import Uniform, rollout
+
+
+P = jt.TruckParams.nominal()
+STATIONS = P.axles.station_names()
+TRUCK = jt.TractorSemitrailer()
+
+
+def _mirrored(scenario):
+    flip = lambda s: eqx.tree_at(lambda r: r.value, s, -s.value) if isinstance(s, Ramp) else s
+    return jax.tree.map(flip, scenario, is_leaf=lambda s: isinstance(s, Ramp))
+
+
+@pytest.fixture(scope="module")
+def ramp():
+    """The paper's ramp steer (left) and its mirror image (right)."""
+    return [jt.simulate(TRUCK, s, P) for s in (ramp_steer(), _mirrored(ramp_steer()))]
+
+
+def test_lift_off_is_when_the_saved_normal_load_first_reaches_zero(ramp):
+    traj = ramp[0]
+    cols = trajectory_columns(traj, P)
+    exits = regime_exits(traj, P)
+    lift = np.asarray(exits.lift_off)
+    for i, name in enumerate(STATIONS):
+        zero = np.flatnonzero(cols[f"Fz_{name}"] <= 0.0)
+        expected = cols["t"][zero[0]] if zero.size else np.inf
+        assert lift[i] == expected, name
+    # the drive axle's inner (left) wheel lifts near the end of the ramp, nothing else does
+    assert 4.7 < lift[STATIONS.index("drive_L")] < 4.95
+    assert np.isinf(np.delete(lift, STATIONS.index("drive_L"))).all()
+    # ... while the tractor's LTR is still below 1: LTR is no lift-off indicator
+    k = np.searchsorted(cols["t"], lift[STATIONS.index("drive_L")])
+    assert 0.9 < cols["LTR_t"][k] < 0.995
+    assert int(exits.code) == 1 and np.isinf(exits.low_speed) and np.isinf(exits.reversing)
+    assert exits.describe(P) == [f"wheel lift-off: drive_L from {lift[2]:.2f} s"]
+
+
+def test_mirrored_steering_lifts_the_mirrored_wheel_at_the_same_time(ramp):
+    left, right = (np.asarray(regime_exits(t, P).lift_off) for t in ramp)
+    pairs = [(STATIONS.index(f"{g}_L"), STATIONS.index(f"{g}_R")) for g in P.axles.names]
+    for i_l, i_r in pairs:
+        assert left[i_l] == pytest.approx(right[i_r], abs=0.011)  # one save step
+        assert left[i_r] == right[i_l] == np.inf
+
+
+def test_gentle_steering_stays_in_the_regime():
+    traj = jt.simulate(TRUCK, ramp_steer(delta_final_deg=2.0), P)
+    exits = regime_exits(traj, P)
+    assert int(exits.code) == 0 and exits.describe(P) == []
+
+
+def test_low_speed_and_reversing_are_flagged_from_the_start():
+    slow = eqx.tree_at(lambda s: s.speed, ramp_steer(delta_final_deg=2.0), jnp.asarray(0.5))
+    back = eqx.tree_at(lambda s: s.speed, slow, jnp.asarray(-2.0))
+    e_slow = regime_exits(jt.simulate(TRUCK, slow, P), P)
+    e_back = regime_exits(jt.simulate(TRUCK, back, P), P)
+    assert float(e_slow.low_speed) == 0.0 and np.isinf(e_slow.reversing)
+    assert float(e_back.reversing) == 0.0 and int(e_back.code) & 4
+    assert REGIME_EXITS[2] == "reversing"
+
+
+def test_an_ensemble_flags_each_sample_like_its_single_run(ramp):
+    """Without outputs the ensemble computes the flags from `regime_flags`; sample 0 is the
+    nominal truck, whose single run (outputs) says drive_L from 4.8x s. A lower trailer CoG
+    and a gentler truck stay on their wheels longer or entirely."""
+    dist = Uniform.relative(P, ["trailer.h"], 0.3)
+    values = jnp.array([[1.95], [1.4], [2.4]])
+    ens = rollout(TRUCK, ramp_steer(), jax.vmap(dist.params_of)(values))
+    assert ens.success.all()
+    lift = np.asarray(ens.exits.lift_off)
+    assert lift[0] == pytest.approx(np.asarray(regime_exits(ramp[0], P).lift_off), abs=1e-12)
+    drive_l = STATIONS.index("drive_L")
+    assert lift[2, drive_l] < lift[0, drive_l]  # a higher CoG lifts earlier
+    assert lift[1, drive_l] > lift[0, drive_l]  # a lower one later (or never: inf)
+    assert list(ens.regime) == [1 if np.isfinite(r).any() else 0 for r in lift]
+    assert list(ens.lifted) == [True, bool(np.isfinite(lift[1]).any()), True]
+    assert (ens.in_regime == ~ens.lifted).all()
