@@ -131,3 +131,83 @@ def test_structure_is_static_and_layout_changes_state_size():
     assert jt.state_names(TruckParams.nominal().axles) == jt.STATE_NAMES
     with pytest.raises(ParameterError):
         dataclasses.replace(p5.axles, names=("a", "a", "b", "c", "d"))
+
+
+# ------------------------------------------------------------------ physical and typical ranges
+def _ranges_table() -> str:
+    """The table of docs/model.md's "Parameter ranges", made from `RANGES`."""
+    from jaxtruck.model import RANGES
+
+    p, scalars = jt.TruckParams.nominal(), ("g", "rho", "h_H", "c1", "c2", "mu")
+    rows = ["| parameter | unit | physical range (error outside) | typical range (warning "
+            "outside) |", "|---|---|---|---|"]
+    for name, r in RANGES.items():
+        if name.startswith("axles."):
+            label, probe = f"axles.<group>.{name[6:]}", f"axles.front.{name[6:]}"
+        elif "." in name or name in scalars:
+            label, probe = name, name
+        else:
+            label, probe = f"tractor.{name}, trailer.{name}", f"trailer.{name}"
+        rows.append(f"| `{label}` | {p.unit_of(probe)} | {r.low:g} to {r.high:g} | "
+                    f"{r.typical_low:g} to {r.typical_high:g} |")
+    return "\n".join(rows)
+
+
+def test_the_documented_ranges_are_the_code_s():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
+    assert _ranges_table() in text, "docs/model.md's range table is stale:\n" + _ranges_table()
+
+
+def test_every_parameter_has_a_range_and_the_nominal_sets_are_typical():
+    """Every leaf of both shipped layouts has a range, and every nominal value lies inside
+    its typical range (validating the nominal sets warns about nothing)."""
+    import warnings
+
+    from jaxtruck.model import range_of
+
+    for p in (jt.TruckParams.nominal(), jt.TruckParams.nominal_five_axles()):
+        for name in p.leaf_names():
+            r = range_of(name)
+            assert r is not None, name
+            assert r.low <= r.typical_low <= float(p.get(name)) <= r.typical_high <= r.high, name
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            jt.TruckParams.nominal_five_axles().update(["trailer.m=32000"])
+
+
+@pytest.mark.parametrize("setting, words", [
+    ("trailer.h=195", ["trailer.h = 195 [m]", "physical range 0 to 5 [m]"]),
+    ("trailer.m=1e12", ["trailer.m = 1e+12 [kg]", "200000"]),
+    ("axles.trailer.b=20", ["axles.trailer.b = 20 [m]"]),
+    ("axles.trailer.x=0.5", ["axles.trailer.x = 0.5 [m]", "behind the hitch", "trailer.x_G"]),
+])
+def test_values_outside_the_physical_range_are_errors_and_invalid_samples(setting, words):
+    with pytest.raises(ParameterError) as e:
+        jt.TruckParams.nominal().update([setting])
+    assert all(w in str(e.value) for w in words), str(e.value)
+    name, value = setting.split("=")
+    p = jt.TruckParams.nominal().set(name, float(value))  # unvalidated, as a sample would be
+    assert not bool(p.is_valid())
+
+
+def test_a_typical_range_warning_names_the_value_and_its_unit():
+    from jaxtruck.model import ParameterWarning
+
+    with pytest.warns(ParameterWarning, match=r"trailer\.m = 32 \[kg\] is outside the typical "
+                                              r"range 1000 to 50000 \[kg\]"):
+        jt.TruckParams.nominal().update(["trailer.m=32"])
+
+
+def test_a_name_given_twice_is_an_error():
+    with pytest.raises(ParameterError, match="trailer.m twice"):
+        jt.TruckParams.nominal().update(["trailer.m=30000", "trailer.m =31000"])
+
+
+def test_the_toml_tags_a_changed_value_as_set_and_keeps_the_source_of_the_rest():
+    text = jt.params_to_toml(jt.TruckParams.nominal().update(["trailer.m=35000"]))
+    lines = {ln.split(" = ")[0]: ln for ln in text.splitlines() if " = " in ln}
+    assert text.count("(set; nominal 32000.0)") == 1 and "(set" not in lines["h"]
+    assert "(S)" in lines["Izz"] or "(C)" in lines["Izz"]
+    assert jt.params_from_toml(text).trailer.m == 35000

@@ -12,7 +12,9 @@ Parameter file layout (every value in SI units; `jaxtruck params` prints the nom
                         # C_kappa, sigma
 
 Scalars and unit fields left out take their nominal value; if `[[axles]]` is given, every group is
-given in full (it defines the layout). Unknown keys are errors.
+given in full, every key of it (it defines the layout: a group with a key missing is an error
+naming it). Unknown keys are errors. A value outside its physical range (`jaxtruck.model.RANGES`)
+is an error, outside its typical range a warning.
 """
 
 import dataclasses
@@ -37,16 +39,28 @@ def _fmt(v: float) -> str:
 _AXLE_STRUCT = ("name", "unit", "steered", "driven")
 
 
+def _source(name: str, v: float, nominal: TruckParams) -> str:
+    """`S` / `C` for a nominal value, `set` (with the nominal value) for any other."""
+    try:
+        v0 = float(nominal.get(name))
+    except ParameterError:  # an axle group the nominal layout does not have
+        return "set"
+    return source_of(name) if _fmt(v) == _fmt(v0) else f"set; nominal {_fmt(v0)}"
+
+
 def params_to_toml(params: TruckParams) -> str:
-    """The parameter set as TOML text, with unit, source and meaning of every value."""
-    p = params
+    """The parameter set as TOML text, with unit, source and meaning of every value: `S` or
+    `C` for a nominal value, `set` for a value that differs from the nominal one (given by
+    the user, fitted or sampled)."""
+    p, nominal = params, TruckParams.nominal()
 
     def line(f, v, name):
         return (f"{f.name} = {_fmt(float(v))}  # [{f.metadata['unit']}] {f.metadata['doc']}"
-                f" ({source_of(name)})")
+                f" ({_source(name, float(v), nominal)})")
 
-    out = ["# jaxtruck parameter set, SI units. Source of the nominal values: S the paper's",
-           "# Table II, C chosen by jaxtruck (docs/model.md section 8).", ""]
+    out = ["# jaxtruck parameter set, SI units. Source of each value: S the paper's Table II,",
+           "# C the nominal value chosen by jaxtruck (docs/model.md section 8), set a value",
+           "# that differs from the nominal one (given, fitted or sampled).", ""]
     out += [line(f, getattr(p, f.name), f.name) for f in numeric_fields(p)]
     for section in ("tractor", "trailer", "fifth_wheel"):
         mod = getattr(p, section)

@@ -27,6 +27,10 @@ from ._residual import (
     TyreResidual as TyreResidual,
     features as features,
 )
+from ._sensors import (
+    lateral_acceleration_at as lateral_acceleration_at,
+    point_acceleration_offset as point_acceleration_offset,
+)
 from ._state import (
     BASE_STATE_NAMES as BASE_STATE_NAMES,
     BASE_STATE_UNITS as BASE_STATE_UNITS,
@@ -50,6 +54,12 @@ from ._tyres import (
     AbstractTyreModel as AbstractTyreModel,
     LinearTyre as LinearTyre,
     wheel_velocity as wheel_velocity,
+)
+from ._validation import (
+    RANGES as RANGES,
+    ParameterWarning as ParameterWarning,
+    Range as Range,
+    range_of as range_of,
 )
 from ._vehicle import (
     OUTPUT_UNITS as OUTPUT_UNITS,

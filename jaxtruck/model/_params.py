@@ -296,13 +296,17 @@ class TruckParams(eqx.Module):
         return resolve(self, name)[2].metadata["check"]
 
     def update(self, overrides: dict[str, float] | Sequence[str]) -> "TruckParams":
-        """Apply `{"trailer.m": 35000}` or `["trailer.m=35000", ...]`, then validate."""
+        """Apply `{"trailer.m": 35000}` or `["trailer.m=35000", ...]` (each name once), then
+        validate."""
         if not isinstance(overrides, dict):
             items = {}
             for item in overrides:
                 if "=" not in item:
                     raise ParameterError(f"override {item!r} must look like name=value")
                 k, v = item.split("=", 1)
+                if k.strip() in items:
+                    raise ParameterError(f"override sets {k.strip()} twice; give each "
+                                         f"parameter once")
                 try:
                     items[k.strip()] = float(v)
                 except ValueError:
