@@ -169,6 +169,12 @@ def test_make_data_cli_writes_loadable_recordings_or_nothing(tmp_path):
     assert run.name == "sine-steer" and len(run.t) == 301
     assert float(load_params(out / "true_params.toml").trailer.m) == float(P.trailer.m)
     assert not RECORDING.validate({"t": run.t, **run.columns}, {"signal": MEASURED})
+    # the CSV keeps the metadata: the initial speed (vx is not measured) and the noise
+    from jaxtruck.estimation import NOISE
+
+    assert run.meta["v0"] == pytest.approx(60 / 3.6) and run.meta["seed"] == 7
+    assert run.meta["noise"] == {n: NOISE[n] for n in run.measured}
+    assert float(Experiment.from_recording(run).v0) == run.meta["v0"]
 
 
 @pytest.mark.extended
@@ -229,7 +235,7 @@ def test_optax_optimisers_recover_three_parameters(method, steps):
     err = r.values / np.asarray(P.values(free)) - 1
     assert r.success and np.abs(err).max() < 5e-4, err
     assert r.loss_history[-1] < 1e-5 * r.loss_history[0]
-    assert len(r.loss_history) == r.steps + 2  # start, every step, end
+    assert len(r.loss_history) == r.steps + 1  # the start, then after every step
 
 
 # ------------------------------------------------------------------ multiple shooting
@@ -426,3 +432,186 @@ def test_standard_errors_agree_with_the_spread_over_20_noise_seeds():
     assert np.all((ratio > 0.5) & (ratio < 2.0)), dict(zip(free, ratio))
     z = (est - truth) / se
     assert np.count_nonzero(np.abs(z) >= 3) <= 2, z
+
+
+# ------------------------------------------------------------------ sensors, noise, fit caps
+SENSORS = {"ay_t": {"x": 3.0, "y": 0.5, "z": 1.0}, "ay_s": {"x": -4.0, "y": 0.0, "z": 0.8}}
+
+
+@pytest.fixture(scope="module")
+def sine_sensed():
+    """The sine steer's trajectory and its recording with noise and without (same key), the
+    lateral accelerations measured off the CoGs at `SENSORS` (the simulation is the one of
+    `test_synthetic_recording_has_the_documented_noise`: compiled once for the file)."""
+    import jax
+
+    from jaxtruck.estimation import manoeuvre, synthetic_recording
+
+    sc = manoeuvre("sine-steer")
+    tr = jt.simulate(MODEL, sc, P, ts=np.arange(0.0, sc.duration + 1e-9, 0.02))
+    key = jax.random.key(11)
+    noisy = synthetic_recording(MODEL, P, "sine-steer", key=key, sensors=SENSORS)
+    clean = synthetic_recording(MODEL, P, "sine-steer", key=key, sensors=SENSORS, noise={})
+    return tr, noisy, clean
+
+
+def test_lateral_acceleration_at_a_sensor_is_the_second_derivative_of_its_position(
+        sine_sensed):
+    """Rigid-body kinematics checked against geometry alone: the sensor's inertial position
+    (hitch + R_z R_y R_x of its body vector) differentiated twice by central differences,
+    projected on the unit's lateral axis, equals the predicted acceleration at the sensor to
+    2 % of how far the sensor's value is from the CoG's (0.7-1 m/s^2 on this sine steer;
+    measured: 1.1 % at the tractor, where the differences' truncation error is largest);
+    the CoG's own value agrees alike, and the offset of a sensor at the CoG is exactly 0."""
+    import jax
+    import jax.numpy as jnp
+
+    # the jitted `estimation.sensor_offsets` of synthetic_recording (compiled once)
+    from jaxtruck.estimation._experiment import _jitted_offsets
+    from jaxtruck.model import SL_ANGLES, lateral_acceleration_at
+    from jaxtruck.model._kinematics import sprung_rotation_world
+
+    tr, _, clean = sine_sensed
+    x, h = np.asarray(tr.x), 0.02
+    hitch = np.stack([np.asarray(tr.outputs.hitch_x), np.asarray(tr.outputs.hitch_y),
+                      np.zeros(len(x))], axis=1)
+    r = {n: jnp.asarray([SENSORS[n][c] for c in "xyz"]) for n in SENSORS}
+    offsets = _jitted_offsets(MODEL, P, tr.x, tr.u, r)
+    for unit, (name, body) in enumerate((("ay_t", P.tractor), ("ay_s", P.trailer))):
+        roll, pitch, yaw = (x[:, SL_ANGLES][:, 3 * unit + i] for i in range(3))
+        R = np.asarray(sprung_rotation_world(roll, pitch, yaw))
+        cog = np.array([float(body.x_G), 0.0, float(body.h - P.h_H)])  # from the hitch
+        ay_cog = np.asarray(tr.outputs.ay)[:, unit]
+        for rb, ay in ((cog, ay_cog), (cog + np.asarray(r[name]), ay_cog + offsets[name])):
+            pos = hitch + np.einsum("tij,j->ti", R, rb)
+            acc = (pos[2:] - 2 * pos[1:-1] + pos[:-2]) / h**2
+            lateral = -np.sin(yaw[1:-1]) * acc[:, 0] + np.cos(yaw[1:-1]) * acc[:, 1]
+            away = np.abs(np.asarray(offsets[name])).max()
+            assert away > 0.5, name
+            assert np.abs(lateral - np.asarray(ay)[1:-1]).max() < 0.02 * away, name
+        np.testing.assert_allclose(clean.columns[name], ay_cog + offsets[name], atol=1e-12)
+    k = 120
+    at = jax.jit(lambda x, u, r: lateral_acceleration_at(MODEL, 0.0, x, u, P, 1, r))
+    assert float(at(tr.x[k], tr.u[k], jnp.zeros(3))) == pytest.approx(
+        float(tr.outputs.ay[k, 1]), abs=1e-12)
+    assert float(at(tr.x[k], tr.u[k], r["ay_s"])) == pytest.approx(
+        float(tr.outputs.ay[k, 1] + offsets["ay_s"][k]), abs=1e-12)
+    zero = _jitted_offsets(MODEL, P, tr.x, tr.u, {n: jnp.zeros(3) for n in r})
+    assert all(np.all(np.asarray(v) == 0.0) for v in zero.values())
+
+
+def test_the_noise_estimate_recovers_the_noise_of_synthetic_data(sine_sensed):
+    """With the metadata's noise levels removed, the estimate from the data is within 20 %
+    of the noise that was added (white, at the documented levels, 301 samples); with them,
+    the fit weights by them."""
+    from jaxtruck.estimation import NOISE, noise_levels
+
+    _, noisy, _ = sine_sensed
+    given = noise_levels([Experiment.from_recording(noisy)])[0]
+    np.testing.assert_array_equal(given, [NOISE[n] for n in noisy.measured])
+    blind = Recording(t=noisy.t, columns=noisy.columns, name="blind",
+                      meta={k: v for k, v in noisy.meta.items() if k != "noise"})
+    est = noise_levels([Experiment.from_recording(blind)])[0]
+    ratio = est / np.array([NOISE[n] for n in noisy.measured])
+    assert np.all(np.abs(ratio - 1) < 0.2), dict(zip(noisy.measured, ratio))
+
+
+def test_a_signals_weight_does_not_depend_on_how_the_runs_differ_in_speed():
+    """Two runs at 10 and 30 m/s (or at 10 and 11), each a smooth speed change with white
+    noise of 0.01 m/s: vx is weighted by that noise, whatever the speed difference, while
+    the spread over both runs (the former weighting) grows tenfold with it."""
+    from jaxtruck.estimation import noise_levels
+
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 8.0, 0.02)
+
+    def run(v, name):
+        vx = v + 0.3 * np.sin(0.5 * t) + 0.01 * rng.standard_normal(t.size)
+        return Experiment.from_recording(Recording(
+            t=t, columns={"delta_f": 0 * t, "v_target": v + 0 * t, "vx": vx}, name=name))
+
+    far, near = [run(10, "a"), run(30, "b")], [run(10, "a"), run(11, "b")]
+    w_far, w_near = (np.concatenate(noise_levels(runs)) for runs in (far, near))
+    assert np.all(np.abs(w_far / 0.01 - 1) < 0.2) and np.all(np.abs(w_near / 0.01 - 1) < 0.2)
+    assert signal_scales(far)["vx"] > 8 * signal_scales(near)["vx"]
+
+
+def test_at_the_true_parameters_the_fit_percent_is_the_noise_limited_cap(sine_sensed):
+    """The true model's prediction is the noise-free signal: its fit % on the noisy
+    recording is within 1.5 points of the cap 100 (1 - sigma sqrt(N) / ||y - mean y||),
+    which noise alone keeps well below 100 here (roll 83-87 %); a prediction off the truth
+    by a tenth of the signal scores below its cap."""
+    from jaxtruck.estimation import fit_cap, fit_caps
+
+    _, noisy, clean = sine_sensed
+    e = Experiment.from_recording(noisy)
+    y_true = np.stack([clean.columns[n] for n in e.measured], axis=1)
+    got = fit_percent(e.y, y_true, e.mask)
+    caps = np.array(list(fit_caps([e])["sine-steer"].values()))
+    assert np.all(np.abs(got - caps) < 1.5), dict(zip(e.measured, got - caps))
+    assert caps.min() < 90
+    off = fit_percent(e.y, 0.9 * y_true, e.mask)
+    assert np.all(off < caps - 3)
+    np.testing.assert_allclose(fit_cap(e.y, e.mask, np.zeros(len(e.measured))), 100.0)
+
+
+@pytest.mark.extended
+def test_predictions_measure_the_lateral_accelerations_at_the_sensors(sine_sensed):
+    """The fit's prediction of a recording with sensor positions (the recorded inputs
+    replayed) matches the noise-free recording at the sensors to 3 % of the sensors' offset
+    from the CoG values, which it would miss by the whole offset if it ignored them."""
+    tr, _, clean = sine_sensed
+    e = Experiment.from_recording(clean)
+    assert e.sensed == ("ay_t", "ay_s")
+    from jaxtruck.estimation import predictions
+
+    (pred,) = predictions(MODEL, P, [e])
+    for unit, name in enumerate(("ay_t", "ay_s")):
+        j = e.measured.index(name)
+        away = np.abs(clean.columns[name] - np.asarray(tr.outputs.ay)[:, unit]).max()
+        assert away > 0.5
+        assert np.abs(pred[:, j] - clean.columns[name]).max() < 0.03 * away, name
+
+
+@pytest.mark.extended
+@pytest.mark.parametrize("method", ["lm", "adam"])
+def test_the_loss_history_has_the_loss_after_every_step(method):
+    """Three steps from 20 % off on a short noise-free run: the history holds the start and
+    every step's loss (steps + 1 values, the first the start's loss), and under LM it never
+    increases and ends lower."""
+    e = _short_run()
+    free = ("axles.front.C_alpha",)
+    start = P.with_values(free, P.values(free) * 1.2)
+    seen = []
+    r = fit(MODEL, start, [e], free, method=method, steps=3,
+            progress=lambda k, v: seen.append((k, v)))
+    assert r.steps == 3 and len(r.loss_history) == r.steps + 1, r.loss_history
+    assert np.all(np.isfinite(r.loss_history))
+    assert [k for k, _ in seen] == [1, 2, 3] and [v for _, v in seen] == r.loss_history[1:]
+    if method == "lm":
+        assert np.all(np.diff(r.loss_history) <= 0) and r.loss_history[-1] < r.loss_history[0]
+    assert set(r.fit_cap) == {"short"} and "noise-limited cap" in r.describe()
+    summary = r.summary()
+    assert summary["fit_cap_train"] == r.fit_cap and summary["loss_history"] == r.loss_history
+
+
+@pytest.mark.extended
+def test_fit_cli_fits_a_csv_recording_as_it_fits_the_npz(tmp_path, capsys):
+    """make-data writes the same run as CSV and as npz; one LM step of `jaxtruck fit` on
+    each gives the same estimate (the CSV's metadata carries the initial speed)."""
+    import json
+
+    from jaxtruck.cli import main
+
+    reports = []
+    for fmt in ("csv", "npz"):
+        d, report = tmp_path / fmt, tmp_path / f"{fmt}.json"
+        assert main(["make-data", "--out", str(d), "--manoeuvres", "ramp-steer", "--dt",
+                     "0.05", "--format", fmt]) == 0
+        assert main(["fit", "--data", str(d), "--free", "trailer.h", "--steps", "1",
+                     "--report", str(report)]) == 0, capsys.readouterr().err
+        reports.append(json.loads(report.read_text()))
+        assert_fits_layout(FIT_REPORT, report)
+    csv, npz = reports
+    assert csv["values"] == npz["values"] and csv["loss_history"] == npz["loss_history"]
+    assert len(csv["loss_history"]) == csv["steps"] + 1 and "fit_cap_train" in csv

@@ -118,7 +118,8 @@ def test_a_layout_names_what_a_file_gets_wrong():
             "wrt": np.array(["trailer.m"]), "quantiles": np.array([0.5]), "run_t": np.zeros(7),
             "run_roll_s": np.zeros(7), "nominal_roll_s": np.zeros((W, T)),
             "eps0.1_values": np.zeros((N, 1)), "eps0.1_status": np.zeros((W, N), int),
-            "eps0.1_roll_s": np.zeros((W, N, T)), "eps0.1_min_roll_s": np.zeros((W, T)),
+            "eps0.1_regime": np.zeros((W, N), int), "eps0.1_roll_s": np.zeros((W, N, T)),
+            "eps0.1_min_roll_s": np.zeros((W, T)),
             "eps0.1_max_roll_s": np.zeros((W, T)), "eps0.1_q_roll_s": np.zeros((1, W, T))}
     vocab = {"state": ("roll_s",)}
     assert PREDICT.validate(good, vocab) == []

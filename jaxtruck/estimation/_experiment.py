@@ -4,12 +4,19 @@ error, the recorded inputs replayed), the signals' scales, and MATLAB `compare`'
 from collections.abc import Sequence
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
 from .._types import AnyArray, ArrayLike, Bool, Float, FloatLike
-from ..model import TractorSemitrailer, TruckParams, output_names, straight_running
+from ..model import (
+    TractorSemitrailer,
+    TruckParams,
+    output_names,
+    point_acceleration_offset,
+    straight_running,
+)
 from ..sim import (
     InputReplay,
     Resumed,
@@ -26,7 +33,10 @@ class Experiment(eqx.Module):
     """One run as arrays: `t` `(T,)` [s], `u` `(T, 3)` the inputs (delta_f [rad], kappa_left,
     kappa_right [-]; with `speed_controlled` the columns are delta_f, v_target [m/s], unused),
     `y` `(T, m)` the measured signals `measured` (SI units, 0 where masked), `mask` `(T, m)`,
-    `v0` [m/s] the initial speed."""
+    `v0` [m/s] the initial speed; `noise` `(m,)` the recording's noise standard deviation of
+    each signal (SI; NaN where it gives none), `sensors` `(m, 3)` [m] where each signal's
+    sensor sits (body frame of its unit from the unit's CoG, see `io.RECORDING_DOC`), and
+    `sensed` the signals with a sensor position (the others are measured at the CoG)."""
 
     t: Float[AnyArray, " time"]
     u: Float[AnyArray, "time 3"]
@@ -36,6 +46,9 @@ class Experiment(eqx.Module):
     measured: tuple[str, ...] = eqx.field(static=True)
     speed_controlled: bool = eqx.field(static=True)
     name: str = eqx.field(static=True, default="run")
+    noise: Float[AnyArray, " signals"] | None = None
+    sensors: Float[AnyArray, "signals 3"] | None = None
+    sensed: tuple[str, ...] = eqx.field(static=True, default=())
 
     @classmethod
     def from_recording(cls, rec) -> "Experiment":
@@ -57,10 +70,15 @@ class Experiment(eqx.Module):
             raise InputError(f"recording {rec.name!r}: the initial speed is unknown: measure vx "
                              f"at t[0], or give meta['v0'] [m/s]")
         dtype = jnp.result_type(float)
+        given = rec.meta.get("noise", {})
+        noise = [float(given.get(n, np.nan)) for n in rec.measured]
+        sensors = [rec.sensors.get(n, (0.0, 0.0, 0.0)) for n in rec.measured]
         return cls(t=jnp.asarray(rec.t, dtype), u=jnp.asarray(u, dtype),
                    y=jnp.asarray(np.nan_to_num(y), dtype), mask=jnp.asarray(np.isfinite(y)),
                    v0=jnp.asarray(v0, dtype), measured=rec.measured,
-                   speed_controlled=rec.speed_controlled, name=rec.name)
+                   speed_controlled=rec.speed_controlled, name=rec.name,
+                   noise=jnp.asarray(noise, dtype), sensors=jnp.asarray(sensors, dtype),
+                   sensed=tuple(n for n in rec.measured if n in rec.sensors))
 
 
 def _signal_index(params: TruckParams, model: TractorSemitrailer):
@@ -102,7 +120,30 @@ def _simulate_from(model, params, exp: Experiment, ts, y0, solve: SolveConfig):
         field, j = idx[name]
         a = tr.x if field == "x" else getattr(tr.outputs, field)
         cols.append(a.reshape(a.shape[0], -1)[:, j])
+    if exp.sensed:  # accelerations at the sensors, off the CoG
+        assert exp.sensors is not None
+        offset = sensor_offsets(model, params, tr.x, tr.u,
+                                {n: exp.sensors[exp.measured.index(n)] for n in exp.sensed})
+        cols = [c + offset[n] if n in offset else c for n, c in zip(exp.measured, cols)]
     return jnp.stack(cols, axis=1), jnp.concatenate([tr.x[-1], tr.z[-1]])
+
+
+def sensor_offsets(model: TractorSemitrailer, params: TruckParams, xs, us,
+                   sensors: dict) -> dict[str, jax.Array]:
+    """{signal: `(T,)` [m/s^2]} what the sensors of `sensors` ({`ay_t` or `ay_s`: `(3,)` [m]
+    from the unit's CoG in its body frame}) add to the CoG's lateral acceleration, over the
+    states `xs` `(T, n_x)` and inputs `us` `(T, 3)` (`jaxtruck.model.point_acceleration_offset`:
+    exactly 0 for a sensor at the CoG)."""
+    xdot = jax.vmap(lambda x, u: model.vector_field(0.0, x, u, params))(xs, us)
+    out = {}
+    for name, r in sensors.items():
+        unit = ("ay_t", "ay_s").index(name)
+        da = jax.vmap(lambda x, xd: point_acceleration_offset(x, xd, unit, r))(xs, xdot)
+        out[name] = da[:, 1]
+    return out
+
+
+_jitted_offsets = eqx.filter_jit(sensor_offsets)
 
 
 def predict(model: TractorSemitrailer, params: TruckParams, exp: Experiment, *,
@@ -114,8 +155,10 @@ def predict(model: TractorSemitrailer, params: TruckParams, exp: Experiment, *,
 
 
 def signal_scales(experiments: Sequence[Experiment]) -> dict[str, float]:
-    """{signal: its scale}: the standard deviation of its measured samples over every run
-    (a floor of 1e-9 of the signal's RMS, and 1 for a signal that is identically 0)."""
+    """{signal: its spread}: the standard deviation of its measured samples over every run
+    (a floor of 1e-9 of the signal's RMS, and 1 for a signal that is identically 0). The
+    fit weights by the noise level instead (`noise_levels`): the spread over runs of
+    different speeds says how the runs differ, not how precise the signal is."""
     values: dict[str, list] = {}
     for e in experiments:
         y, m = np.asarray(e.y), np.asarray(e.mask)

@@ -18,7 +18,8 @@ from .._errors import InputError
 from ..model import TractorSemitrailer, TruckParams, straight_running
 from ..sim import Scenario, SolveConfig, simulate
 from ..sim._config import solve_config
-from ._experiment import Experiment, _driver, fits, signal_scales
+from ._experiment import Experiment, _driver, fits
+from ._noise import fit_caps, noise_levels
 from ._problem import LM_MAX_LEARN, Problem, Segments, Transform
 from ._result import FitResult, _fits, _uncertainty
 
@@ -68,17 +69,15 @@ def _shooting_nodes(model, params, experiments, solve):
 # Compiled once per problem structure (shapes, names, solver settings): a second fit to data
 # of the same layout (another noise seed, other start values) reuses them.
 @eqx.filter_jit
-def _residuals(problem: Problem, w, solve):
-    return problem.residuals(w, solve)
-
-
-@eqx.filter_jit
 def _residuals_and_jacobian(problem: Problem, w, solve):
     return problem.residuals_and_jacobian(w, solve)
 
 
 @eqx.filter_jit
 def _least_squares(problem: Problem, w0, solve, rtol, atol, steps):
+    """At most `steps` Levenberg-Marquardt iterations (each evaluates one trial point, accepted
+    or not): (w, iterations, converged, `(steps + 1,)` the loss at the start and after each
+    iteration, NaN beyond the last)."""
     # the residuals with their block Jacobian as the JVP rule: Optimistix materialises the
     # Jacobian through it (one assembly per linearisation, however many unknowns)
     @jax.custom_jvp
@@ -90,10 +89,26 @@ def _least_squares(problem: Problem, w0, solve, rtol, atol, steps):
         r, J = problem.residuals_and_jacobian(primals[0], solve)
         return r, J @ tangents[0]
 
-    sol = optx.least_squares(lambda w, _: residuals(w),
-                             optx.LevenbergMarquardt(rtol=rtol, atol=atol), w0,
-                             options={"jac": "fwd"}, max_steps=steps, throw=False)
-    return sol.value, sol.stats["num_steps"], sol.result
+    fn = lambda w, _: (residuals(w), None)  # noqa: E731
+    solver, opts, tags = optx.LevenbergMarquardt(rtol=rtol, atol=atol), {"jac": "fwd"}, frozenset()
+    state = solver.init(fn, w0, None, opts, jax.eval_shape(residuals, w0), None, tags)
+    dynamic, static = eqx.partition(state, eqx.is_array)
+    history = jnp.full(steps + 1, jnp.nan, w0.dtype)
+
+    def cond(carry):
+        _, dyn, k, _ = carry
+        done, result = solver.terminate(fn, None, None, opts, eqx.combine(dyn, static), tags)
+        return (k <= steps) & ~done & (result == optx.RESULTS.successful)
+
+    def body(carry):  # Optimistix's first step evaluates the start: it is iteration 0
+        w, dyn, k, hist = carry
+        w, st, _ = solver.step(fn, w, None, opts, eqx.combine(dyn, static), tags)
+        hist = hist.at[k].set(0.5 * jnp.sum(st.f_info.residual ** 2))
+        return w, eqx.partition(st, eqx.is_array)[0], k + 1, hist
+
+    w, dynamic, k, history = jax.lax.while_loop(cond, body, (w0, dynamic, 0, history))
+    done, result = solver.terminate(fn, w, None, opts, eqx.combine(dynamic, static), tags)
+    return w, k - 1, done & (result == optx.RESULTS.successful), history
 
 
 @functools.cache
@@ -123,12 +138,15 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
         solve: SolveConfig | None = None, rtol: float | None = None,
         atol: float | None = None) -> FitResult:
     """Fit the parameters `free` (dotted names) of `params` (start values; the others frozen)
-    to `experiments` by the prediction-error method.
+    to `experiments` by the prediction-error method: each signal's errors divided by its
+    noise level (`noise_levels`: the recording's `noise` metadata, else estimated from the
+    data).
 
     **Arguments:**
-    - `method`: `"lm"` (Optimistix Levenberg-Marquardt, at most `steps` steps, converged when
-      the step in theta is within `step_rtol`, `step_atol`), `"lbfgs"` or `"adam"` (Optax,
-      `steps` iterations, Adam at `learning_rate` in theta).
+    - `method`: `"lm"` (Optimistix Levenberg-Marquardt, at most `steps` steps, each a trial
+      point accepted or rejected, converged when the step in theta is within `step_rtol`,
+      `step_atol`), `"lbfgs"` or `"adam"` (Optax, `steps` iterations, Adam at
+      `learning_rate` in theta).
     - `loss`: `"output-error"` (each run simulated from its start) or `"multiple-shooting"`
       (each run cut into segments of about `segment` seconds, each simulated from its own
       node; the nodes, the full state at each segment's start, are estimated jointly with the
@@ -149,7 +167,8 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
       straight). With `weight_decay = 1e-2` a weight of 1 costs 0.005 in the loss (half the
       sum of squared scale-normalised errors); 0 (the default): no penalty.
     - `rel_std_max`, `corr_max`: the identifiability flags (see `FitResult`).
-    - `progress(step, loss)` is called after each step (LM: once, at the end).
+    - `progress(step, loss)` is called with every step's number and the loss after it (LM:
+      for every step once the compiled solve returns).
     - `solve`: the `SolveConfig` of the predictions (ODE tolerances).
     - `rtol`, `atol`: the former names of `step_rtol`, `step_atol` (deprecated: they are not
       ODE tolerances).
@@ -162,32 +181,37 @@ def fit(model: TractorSemitrailer, params: TruckParams, experiments: Sequence[Ex
     problem, w0 = _problem(model, params, experiments, free, loss, segment, defect_weight,
                            learn, learn_attr, part, n_learn, weight_decay, solve)
     t0 = time.perf_counter()
-    history = [0.5 * float(jnp.sum(_residuals(problem, w0, solve) ** 2))]
+    history: list[float] = []
     if method == "lm":
-        w, n_steps, result = _least_squares(problem, w0, solve, float(step_rtol),
-                                            float(step_atol), int(steps))
-        w = jnp.asarray(w)
-        n_steps, success = int(n_steps), bool(result == optx.RESULTS.successful)
+        w, n_steps, converged, losses = _least_squares(problem, w0, solve, float(step_rtol),
+                                                       float(step_atol), int(steps))
+        w, n_steps, success = jnp.asarray(w), int(n_steps), bool(converged)
+        history += [float(v) for v in np.asarray(losses)[:n_steps + 1]]
+        if progress is not None:
+            for k, v in enumerate(history[1:], start=1):
+                progress(k, v)
     else:
         w, n_steps = _optax_fit(problem, w0, method, learning_rate, steps, history, progress,
                                 solve)
         success = True
     r, J = _residuals_and_jacobian(problem, w, solve)
-    history.append(0.5 * float(jnp.sum(r**2)))
-    if method == "lm" and progress is not None:
-        progress(n_steps, history[-1])
-    success = success and bool(np.isfinite(history[-1]))
+    if method != "lm":
+        history.append(0.5 * float(jnp.sum(r**2)))
+        if progress is not None:
+            progress(n_steps, history[-1])
+    success = success and bool(np.isfinite(0.5 * float(jnp.sum(r**2))))
     seconds = time.perf_counter() - t0
     std, cov, corr, flag = _uncertainty(problem, w, r, J, rel_std_max, corr_max)
     fitted, fitted_model = problem.params(w), problem.model_at(w)
     run_fits = (_fits(problem, r) if loss == "output-error" else
                 fits(fitted_model, fitted, experiments, solve=solve))
     transform = problem.transform
+    caps = fit_caps(experiments, [np.asarray(s) for s in problem.scales])
     return FitResult(names=transform.names, values=np.asarray(transform.to_values(w[:problem.k])),
                      start=np.asarray(transform.start), params=fitted, std=std, covariance=cov,
                      correlation=corr, unidentifiable=flag, fit=run_fits, loss_history=history,
                      steps=n_steps, seconds=seconds, method=method, success=success,
-                     loss=loss, model=fitted_model)
+                     loss=loss, model=fitted_model, fit_cap=caps)
 
 
 def _step_tolerances(step_rtol, step_atol, rtol, atol):
@@ -240,7 +264,7 @@ def _problem(model, params, experiments, free, loss, segment, defect_weight, lea
     """The `Problem` of a fit and its start unknowns w0."""
     transform = (Transform.around(params, free) if free or not learn else
                  Transform((), jnp.zeros(0, jnp.result_type(float)), ()))
-    scales = signal_scales(experiments)
+    scales = noise_levels(experiments)
     if loss == "output-error":
         runs = tuple(Segments.cut(e, None) for e in experiments)
     else:
@@ -249,9 +273,8 @@ def _problem(model, params, experiments, free, loss, segment, defect_weight, lea
                      for e, h, s in zip(experiments, hist, state_scales))
     dtype = transform.start.dtype
     problem = Problem(model, params, transform, runs,
-                      tuple(jnp.asarray([scales[n] for n in e.measured], dtype)
-                            for e in experiments), float(defect_weight), n_learn, learn_attr,
-                      float(weight_decay))
+                      tuple(jnp.asarray(s, dtype) for s in scales), float(defect_weight),
+                      n_learn, learn_attr, float(weight_decay))
     w0 = jnp.zeros(problem.n_unknowns, dtype)
     if n_learn:
         w0 = w0.at[problem.k:problem.k + n_learn].set(jax.flatten_util.ravel_pytree(
@@ -261,15 +284,16 @@ def _problem(model, params, experiments, free, loss, segment, defect_weight, lea
 
 def _optax_fit(problem, w0, method, learning_rate, steps, history, progress, solve
                ) -> tuple[jax.Array, int]:
-    """L-BFGS or Adam steps from w0 (the loss of each appended to `history`): (w, steps)."""
+    """L-BFGS or Adam steps from w0: (w, steps). Each step evaluates the loss where it starts,
+    appended to `history` (the caller appends the loss at the end)."""
     opt = _optimiser(method, float(learning_rate))
     w, state = w0, opt.init(w0)
     n_steps = 0
     for n_steps in range(1, steps + 1):
         w, state, value = _optax_step(problem, opt, method == "lbfgs", w, state, solve)
         history.append(to_float(value))
-        if progress is not None:
-            progress(n_steps, history[-1])
-        if len(history) > 2 and abs(history[-2] - history[-1]) <= 1e-14 * history[0]:
+        if progress is not None and n_steps > 1:
+            progress(n_steps - 1, history[-1])
+        if len(history) > 1 and abs(history[-2] - history[-1]) <= 1e-14 * history[0]:
             break
     return jnp.asarray(w), n_steps

@@ -25,9 +25,14 @@ class FitResult:
       and still look precise: trailer pitch inertia on a constant-speed sine steer went to 31x
       its true value with a 31 % "relative" error), or a correlation magnitude above
       `corr_max` (0.99) with another parameter, or J^T J singular in its direction;
-    - `fit` {run: {signal: fit %}}, each run simulated from its start whatever the loss;
-      `loss_history` (per step); `steps`, `seconds`, `method`, `success`, `loss`; `model` the
-      fitted model (with the learned residual's fitted weights, when learning).
+    - `fit` {run: {signal: fit %}}, each run simulated from its start whatever the loss, and
+      `fit_cap` {run: {signal: the noise-limited cap of the fit %}} (`fit_cap`: what a
+      prediction equal to the noise-free signal would score; a fit % near its cap is as
+      good as the noise allows, however low);
+    - `loss_history`: the loss at the start and after each step, `steps + 1` values (under
+      LM the loss of the last accepted point, so it never increases); `steps`, `seconds`,
+      `method`, `success`, `loss`; `model` the fitted model (with the learned residual's
+      fitted weights, when learning).
     """
 
     names: tuple[str, ...]
@@ -46,6 +51,7 @@ class FitResult:
     success: bool
     loss: str = "output-error"
     model: TractorSemitrailer | None = None
+    fit_cap: dict = dataclasses.field(default_factory=dict)
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The estimate as named arrays: `names` `(k,)`, `start`, `values`, `std` `(k,)` (SI),
@@ -58,18 +64,21 @@ class FitResult:
     def summary(self) -> dict:
         """The estimate as JSON-ready data (the core of the `fit-report` layout): names,
         start, values, std, correlation, covariance, unidentifiable, units, fit_train,
-        loss_history, steps, method, loss, success, seconds."""
+        fit_cap_train, loss_history, steps, method, loss, success, seconds."""
         out = {k: v.tolist() for k, v in self.arrays().items()}
         return {**out, "unidentifiable": [bool(f) for f in self.unidentifiable],
                 "units": {n: self.params.unit_of(n) for n in self.names},
-                "fit_train": self.fit, "loss_history": list(self.loss_history),
+                "fit_train": self.fit, "fit_cap_train": self.fit_cap,
+                "loss_history": list(self.loss_history),
                 "steps": self.steps, "method": self.method, "loss": self.loss,
                 "success": self.success, "seconds": self.seconds}
 
-    def describe(self, held_out: dict | None = None) -> str:
+    def describe(self, held_out: dict | None = None, held_out_cap: dict | None = None
+                 ) -> str:
         """The estimate as text: a row per parameter (start, estimate, standard error, flag),
-        then the fit % of the training runs and of `held_out` ({run: {signal: fit %}},
-        `fits` of held-out runs), as `jaxtruck fit` prints them."""
+        then the fit % of the training runs, each with its noise-limited cap in brackets, and
+        of `held_out` ({run: {signal: fit %}}, `fits` of held-out runs; their caps
+        `held_out_cap`, `fit_caps` of those runs), as `jaxtruck fit` prints them."""
         width = max([len(n) for n in self.names] + [9])
         lines = [f"{'parameter':{width}}  {'start':>12}  {'estimate':>12}  {'std error':>10}  "
                  f"flag"]
@@ -77,11 +86,13 @@ class FitResult:
             lines.append(f"{n:{width}}  {self.start[i]:12.6g}  {self.values[i]:12.6g}  "
                          f"{self.std[i]:10.3g}  "
                          + ("UNIDENTIFIABLE" if self.unidentifiable[i] else ""))
-        for title, table in (("fit % (training runs)", self.fit),
-                             ("fit % (held-out runs)", held_out or {})):
+        for title, table, caps in (("fit % (training runs", self.fit, self.fit_cap),
+                                   ("fit % (held-out runs", held_out or {}, held_out_cap or {})):
             if table:
+                title += "; noise-limited cap in brackets)" if caps else ")"
                 lines += ["", f"{title}:"] + [f"  {run}: " + ", ".join(
-                    f"{k} {v:.1f}" for k, v in row.items()) for run, row in table.items()]
+                    f"{k} {v:.1f}" + _cap(caps, run, k) for k, v in row.items())
+                    for run, row in table.items()]
         return "\n".join(lines)
 
     def mean_and_covariance(self) -> tuple[np.ndarray, np.ndarray]:
@@ -104,6 +115,11 @@ class FitResult:
             bad = [names[j] for j in range(len(names)) if not np.all(np.isfinite(cov[j]))]
             raise ParameterError(f"FitResult.distribution: no finite variance for {bad}")
         return MultivariateNormal(self.params, names, np.asarray(self.values)[keep], cov)
+
+
+def _cap(caps: dict, run: str, signal: str) -> str:
+    cap = caps.get(run, {}).get(signal)
+    return f" ({cap:.1f})" if cap is not None and np.isfinite(cap) else ""
 
 
 def _uncertainty(problem: Problem, w, r, J, rel_std_max, corr_max):

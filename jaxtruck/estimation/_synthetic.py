@@ -4,12 +4,14 @@ the measured signals), and the names of the free parameters (groups such as `tyr
 from collections.abc import Sequence
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .._errors import InputError
-from ..io import Recording
+from ..io import SENSOR_SIGNALS, Recording
 from ..model import TractorSemitrailer, TruckParams
 from ..sim import IDENTIFICATION, Scenario, get_scenario, simulate, trajectory_columns
+from ._experiment import _jitted_offsets
 
 
 NOISE = {"vx": 0.01, "vy": 0.01, "yaw_rate_t": 0.002, "yaw_rate_s": 0.002,
@@ -55,13 +57,15 @@ MANOEUVRES = tuple(IDENTIFICATION)
 def synthetic_recording(model: TractorSemitrailer, params: TruckParams,
                         name: str | Scenario, *, key, dt: float = 0.02,
                         measured: Sequence[str] | None = None, noise: dict | None = None,
-                        speed_kmh: float = 60.0):
+                        speed_kmh: float = 60.0, sensors: dict | None = None):
     """Simulate the manoeuvre `name` (or any `Scenario`) with the "true" `params` and record
     it: the applied inputs (delta_f, drive slips) sampled every `dt` [s], and the `measured`
     signals (default `MEASURED[name]`, every one of `RECORDED` for a scenario) with white
-    noise of `noise` (default `NOISE`; `{}` for none), drawn with `key`. Returns an
-    `io.Recording` named after the manoeuvre, whose `meta` names it, the noise levels and
-    the initial speed."""
+    noise of `noise` (default `NOISE`; `{}` for none), drawn with `key`. `sensors`
+    ({`ay_t` or `ay_s`: {"x", "y", "z"} [m]}, the recording metadata's form): the lateral
+    accelerations are measured there, off the unit's CoG (default: at the CoG). Returns an
+    `io.Recording` named after the manoeuvre, whose `meta` names it, the noise levels, the
+    initial speed and the sensor positions."""
     noise = NOISE if noise is None else noise
     sc = name if isinstance(name, Scenario) else manoeuvre(name, speed_kmh=speed_kmh)
     name = sc.name
@@ -70,6 +74,14 @@ def synthetic_recording(model: TractorSemitrailer, params: TruckParams,
     tr = simulate(model, sc, params, ts=ts)
     cols = trajectory_columns(tr, params)
     out = {k: cols[k] for k in ("delta_f", "kappa_left", "kappa_right")}
+    sensors = dict(sensors or {})
+    unknown = [k for k in sensors if k not in SENSOR_SIGNALS or k not in measured]
+    if unknown:
+        raise InputError(f"synthetic_recording: sensors {unknown} are not measured lateral "
+                         f"accelerations ({', '.join(SENSOR_SIGNALS)} of {measured})")
+    at = {k: jnp.asarray([float(p.get(c, 0.0)) for c in "xyz"]) for k, p in sensors.items()}
+    cols.update({k: cols[k] + np.asarray(v) for k, v in _jitted_offsets(
+        model, params, tr.x, tr.u, at).items()} if at else {})
     keys = jax.random.split(key, len(measured))
     for k, m in zip(keys, measured):
         sd = float(noise.get(m, 0.0))
@@ -77,6 +89,8 @@ def synthetic_recording(model: TractorSemitrailer, params: TruckParams,
         out[m] = cols[m] + e
     meta = {"manoeuvre": name, "noise": {m: float(noise.get(m, 0.0)) for m in measured},
             "v0": float(cols["vx"][0]), "dt": dt, "settings": dict(sc.settings)}
+    if sensors:
+        meta["sensors"] = sensors
     return Recording(t=cols["t"], columns=out, name=name, meta=meta)
 
 

@@ -3,7 +3,14 @@ routes and scenario files, all written atomically; and every file layout as data
 (`LAYOUTS`), from which the help, the metadata and the documentation are made.
 """
 
+from ._checks import (
+    PLAUSIBLE as PLAUSIBLE,
+    SAMPLE_INTERVAL as SAMPLE_INTERVAL,
+    SENSOR_SIGNALS as SENSOR_SIGNALS,
+    plausible_range as plausible_range,
+)
 from ._files import (
+    WRITING as WRITING,
     atomic_write as atomic_write,
     save_figure as save_figure,
     save_json as save_json,

@@ -88,6 +88,8 @@ _PRED = (
     E("eps<eps>_values", ("N", "P"), "parameter units", "the sampled models"),
     E("eps<eps>_status", ("W", "N"), "", "per window and sample, 0 ok (metadata "
       "status_codes)", "i"),
+    E("eps<eps>_regime", ("W", "N"), "", "per window and sample, where it left the model's "
+      "regime: bits 1 wheel lift-off, 2 low speed, 4 reversing (0 none)", "i"),
     E("eps<eps>_<state>", ("W", "N", "T"), "state unit", "the samples' predictions (NaN "
       "where failed)", when="for --states"),
     E("eps<eps>_min_<state>", ("W", "T"), "state unit", "min over the samples",
@@ -189,7 +191,7 @@ WARN = Layout(
 
 FIT_REPORT = Layout(
     "fit-report", "json", "The report of `jaxtruck fit --report`", {"k": "free parameters",
-                                                                    "H": "loss evaluations"},
+                                                                    "H": "the start and each step"},
     (E("names", ("k",), "", "the free parameters", "U"),
      E("start", ("k",), "parameter units", "start values"),
      E("values", ("k",), "parameter units", "the estimate"),
@@ -200,7 +202,12 @@ FIT_REPORT = Layout(
      E("units", (), "", "{parameter: unit}", "J"),
      E("fit_train", (), "%", "{run: {signal: fit %}} of the training runs", "J"),
      E("fit_holdout", (), "%", "the same for the held-out runs", "J"),
-     E("loss_history", ("H",), "-", "the loss per step"),
+     E("fit_cap_holdout", (), "%", "the noise-limited caps of the held-out runs", "J",
+       when="written by jaxtruck fit"),
+     E("fit_cap_train", (), "%", "{run: {signal: noise-limited cap of the fit %}}: "
+       "100 (1 - sigma sqrt(N) / norm(y - mean y)), what the noise-free signal would score",
+       "J"),
+     E("loss_history", ("H",), "-", "the loss at the start and after each step (steps + 1)"),
      E("steps", (), "", "optimiser steps", "i"),
      E("method", (), "", "lm, lbfgs or adam", "U"),
      E("loss", (), "", "output-error or multiple-shooting", "U"),
@@ -214,8 +221,12 @@ FIT_REPORT = Layout(
 
 RECORDING = Layout(
     "recording", "csv or npz", "A recording: one run of the vehicle (`jaxtruck make-data`, or "
-    "measured). CSV: a header of `name [unit]` fields, `#` comment lines; npz: one array per "
-    "name and a JSON metadata entry with the units", {"T": "samples"},
+    "measured). CSV: a header of `name [unit]` fields, `#` comment lines, the metadata as "
+    "the JSON of a `# metadata:` comment; npz: one array per name and a JSON metadata entry "
+    "with the units. Metadata (both formats, optional): `v0` the initial speed [m/s], `noise` "
+    "{signal: white-noise standard deviation, SI}, `sensors` {`ay_t` or `ay_s`: {x, y, z} "
+    "[m]} the accelerometer's position in the unit's body frame (x forward, y left, z up) "
+    "from its CoG, and free keys", {"T": "samples"},
     (E("t", ("T",), "s", "strictly increasing times"),
      E("delta_f", ("T",), "rad", "front steering angle (input, never NaN)"),
      E("kappa_left", ("T",), "-", "left drive slip (input)", when="with the drive slips"),
