@@ -27,7 +27,9 @@ def test_simulate_writes_npz_with_every_name_and_metadata(tmp_path):
     out, png = tmp_path / "run.npz", tmp_path / "run.png"
     r = _run("simulate", "--scenario", "ramp-steer", "--params", str(p_file), "--set",
              "trailer.m=35000", "--out", str(out), "--plot", str(png))
-    assert r.returncode == 0, r.stderr
+    # the ramp steer ends with the drive axle's inner wheel up: solved, written, exit 3
+    assert r.returncode == 3, r.stderr
+    assert "left the model's regime" in r.stdout and "wheel lift-off: drive_L from" in r.stdout
     assert png.stat().st_size > 10_000
     with np.load(out) as f:  # no pickle needed
         keys = set(f.files)
@@ -179,7 +181,7 @@ def test_predict_rejects_bad_input_with_the_unit(capsys):
                         (("--devices=0",), ("--devices must be an integer >= 1",)),
                         (("--eps", "0.1,0.10"), ("twice",)),
                         (("--reinit", "0.013"), ("reinit = 0.013 s",)),
-                        (("--quantiles", "0.5,2"), ("quantiles must lie in [0, 1]",))]:
+                        (("--quantiles", "0.5,2"), ("--quantiles values must lie in [0, 1]",))]:
         assert main(["predict", *args]) == 2
         err = capsys.readouterr().err
         assert all(w in err for w in words), (args, err)
@@ -207,7 +209,7 @@ def test_a_newcomers_mistakes_get_one_line_that_says_what_to_do(tmp_path):
              (("simulate", "--set", "trailer.mass=3"),
               ["unknown parameter 'trailer.mass'", "did you mean trailer.m", "jaxtruck params"]),
              (("simulate", "--out", str(tmp_path / "file" / "run.npz")),
-              ["cannot use", "choose a folder you can write to"])]
+              ["is a file, not a folder", "choose a folder you can write to"])]
     (tmp_path / "file").write_text("not a folder")
     for args, words in cases:
         r = _run(*args)

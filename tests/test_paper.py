@@ -174,7 +174,7 @@ def test_bad_stage_and_unwritable_folder_give_one_clear_line(tmp_path):
     blocker.write_text("x")
     r = subprocess.run(_cli("paper", "--quick", "--out", str(blocker / "sub")),
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and "cannot write into" in r.stderr
+    assert r.returncode == 2 and "is a file, not a folder" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
 

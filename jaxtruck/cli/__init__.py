@@ -1,19 +1,28 @@
 """The command line: `jaxtruck paper`, `simulate`, `sensitivity`, `predict`, `warn`,
 `make-data`, `fit`, `params`, `scenarios` (and the deprecated `bench`).
 
-Each command is a module with `register(subparsers)` and `run(args) -> int`: it parses, calls
-one library function, prints and writes. Bad input anywhere (`InputError`: a parameter, a
-scenario setting, a file, an argument) is one line on stderr and exit status 2.
+Each command is a module with `register(subparsers)` and `run(args) -> int`: it checks its
+arguments and output paths, calls one library function, prints and writes. Bad input anywhere
+(`InputError`: a parameter, a scenario setting, a file, an argument) is one line on stderr and
+exit status 2, before any computation starts; a warning (a value outside its typical range) is
+one line too. Ctrl-C is one line and exit status 130 (`_interrupt`).
+
+Exit status: 0 done; 1 a solve failed (nothing written unless `--keep-failed`); 2 bad input;
+3 (`simulate`) solved, but the run left the model's regime (a wheel lifted off, a wheel's speed
+fell below the tyre model's floor, or the truck reversed): its results are written, and the
+summary says where and from when; 130 interrupted.
 """
 
 import os
 import sys
+import warnings
 
 from .._errors import InputError
 from . import (
     _bench,
     _common,
     _fit,
+    _interrupt,
     _make_data,
     _paper,
     _params,
@@ -62,11 +71,20 @@ def _configure(args) -> None:
     os.environ["XLA_FLAGS"] = host_flags(n)
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    text = " ".join(str(message).split())
+    print(f"jaxtruck: warning: {text}", file=sys.stderr if file is None else file)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:  # every further argument is the suite's (argparse would eat
         return _bench.run(argv[1:])  # its --help); the suite sets its own XLA flags
     args = parser().parse_args(argv)
+    # the paper's runner stops its worker processes itself: give it time
+    _interrupt.install(grace=20.0 if args.cmd == "paper" else 1.0, cleanup=args.cmd == "paper")
+    shown = warnings.showwarning
+    warnings.showwarning = _one_line_warning
     try:
         _configure(args)
         return args.func(args)
@@ -76,3 +94,11 @@ def main(argv=None) -> int:
         where = f" {e.filename}" if e.filename else ""
         return _common.error(f"cannot use{where}: {e.strerror or e}; check the path, or "
                              f"choose a folder you can write to")
+    except KeyboardInterrupt:
+        _interrupt.handled()
+        sys.stdout.flush()
+        print(_interrupt.MESSAGE, file=sys.stderr, flush=True)
+        return 130
+    finally:
+        warnings.showwarning = shown
+        _interrupt.uninstall()

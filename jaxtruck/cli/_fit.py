@@ -6,7 +6,7 @@ import time
 import numpy as np
 
 from .._versions import versions
-from ..estimation import Experiment, expand_free, fit, fits, predictions
+from ..estimation import Experiment, expand_free, fit, fit_caps, fits, predictions
 from ..io import FIT_REPORT, RECORDING_DOC, load_dataset, save_json, save_params
 from ..model import TractorSemitrailer
 from . import _common as c
@@ -32,18 +32,20 @@ def register(sub):
     a("--segment", type=float, default=5.0, metavar="S", help="segment length [s] (5)")
     a("--holdout", default="", help="comma-separated run names to hold out")
     a("--steps", type=int, default=100, help="optimiser steps (most)")
-    a("--progress", action="store_true", help="loss per step on stderr")
     a("--out", metavar="FITTED.toml", help="write the fitted parameters")
     a("--report", metavar="FIT.json", help="write the report")
     a("--plot", metavar="DIR", help="measured vs start vs fitted, per run")
     c.add_solver(p, 1e-6, 1e-8)
+    c.add_progress(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    c.check_args(args, files=("out", "report"), dirs=("plot",))
+    c.at_least(1, steps=args.steps)
     params, solve = c.load_params(args), c.solve(args)
-    runs, holdout = load_dataset(args.data), c.names(args.holdout)
     free = expand_free(params, args.free)
+    runs, holdout = load_dataset(args.data), c.names(args.holdout)
     unknown = [h for h in holdout if h not in {r.name for r in runs}]
     if unknown:
         raise c.UsageError(f"--holdout names runs that are not in the data: {unknown}; runs: "
@@ -59,14 +61,19 @@ def run(args) -> int:
           f"({', '.join(e.name for e in train)}) by {args.method}, {args.loss}"
           + (f"; held out: {', '.join(holdout)}" if holdout else ""))
     t0 = time.perf_counter()
+    progress = c.progress_enabled(args)
+    if progress:
+        print(f"jaxtruck: fitting (the first step {c.COMPILES}) ...", file=sys.stderr,
+              flush=True)
     res = fit(model, params, train, free, method=args.method, loss=args.loss,
               segment=args.segment, steps=args.steps, solve=solve,
-              progress=_progress if args.progress else None)
-    if args.progress:
+              progress=_progress if progress else None)
+    if progress:
         sys.stderr.write("\n")
     seconds = time.perf_counter() - t0
     held = fits(model, res.params, test, solve=solve) if test else {}
-    print("\n" + res.describe(held))
+    held_cap = fit_caps(test) if test else {}
+    print("\n" + res.describe(held, held_cap))
     print(f"\n{res.steps} steps, loss {res.loss_history[0]:.6g} -> {res.loss_history[-1]:.6g}, "
           f"{seconds:.1f} s, {'converged' if res.success else 'NOT converged'}")
     if args.out:
@@ -74,7 +81,8 @@ def run(args) -> int:
         print(f"wrote {args.out}")
     if args.report:
         segment = args.segment if args.loss == "multiple-shooting" else None
-        save_json(args.report, {**res.summary(), "fit_holdout": held, "seconds": seconds,
+        save_json(args.report, {**res.summary(), "fit_holdout": held,
+                                "fit_cap_holdout": held_cap, "seconds": seconds,
                                 "data": str(args.data), "holdout": list(holdout),
                                 "segment_s": segment, "versions": versions(),
                                 "solver": {"name": "Tsit5", "rtol": args.rtol, "atol": args.atol}})

@@ -3,7 +3,7 @@
 import sys
 
 from .. import paper
-from . import _common as c
+from . import _common as c, _interrupt
 
 
 def register(sub):
@@ -36,11 +36,13 @@ def run(args) -> int:
     if unknown or stages == ():
         raise c.UsageError(f"unknown --stages {unknown}; known: {', '.join(paper.STAGES)}")
     c.at_least(1, jobs=args.jobs)
+    c.check_dir_out("--out", args.out)
     try:
         paper.run(args.out, "quick" if args.quick else "full", stages, args.jobs,
                   params=c.load_params(args), devices=args.devices,
                   log=lambda line: print(line, flush=True))
     except paper.Interrupted as e:
+        _interrupt.handled()
         print("jaxtruck: interrupted: nothing of this run was written", file=sys.stderr)
         return 128 + int(e.signum)
     except RuntimeError as e:  # a worker process died

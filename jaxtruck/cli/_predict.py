@@ -9,6 +9,7 @@ from ..io import PREDICT
 from ..model import PAPER_PARAMETERS
 from ..uncertainty import (
     beyond_sampling,
+    check_prediction_memory,
     disturbance_predictions,
     make_protocol,
     peak_roll_window,
@@ -44,7 +45,7 @@ def register(sub):
     a("--mc-samples", type=int, default=10_000)
     a("--chunk-size", type=int, default=512, help="rollouts per compiled batch (512 ran "
                                                   "fastest here: larger fall out of cache)")
-    a("--progress", action="store_true", help="progress bar on stderr")
+    c.add_progress(p)
     c.add_devices(p, "samples")
     c.add_out(p, "PRED.npz", "DIR")
     c.add_solver(p, 1e-6, 1e-8)
@@ -52,42 +53,45 @@ def register(sub):
 
 
 def _eps_line(eps, pred, seconds):
-    s = pred.summary()
-    failed = f", failed: {s['failed']}" if s["failed"] else ""
-    print(f"  eps {100 * eps:g} %: {seconds:.2f} s, peak trailer roll "
-          f"{s['peak_trailer_roll_deg_max']:.2f} deg (nominal "
-          f"{s['nominal_peak_trailer_roll_deg']:.2f}), {s['samples_over_4_deg']}/"
-          f"{pred.x.shape[1]} samples over 4 deg{failed}")
+    print(f"  eps {100 * eps:g} %: {seconds:.2f} s, {pred.describe()}", flush=True)
 
 
 def run(args) -> int:
+    c.check_args(args, files=("out",), dirs=("plot",))
+    c.at_least(1, samples=args.samples, mc_samples=args.mc_samples, chunk_size=args.chunk_size)
+    eps, quantiles = c.fractions(args.eps, "--eps"), c.fractions(args.quantiles, "--quantiles",
+                                                                 closed=True)
+    c.positive(reinit=(args.reinit, "s"), horizon=(args.horizon, "s"), dt=(args.dt, "s"))
     params, scenario, solve = c.load_params(args), c.scenario(args), c.solve(args)
-    c.at_least(1, mc_samples=args.mc_samples)
+    wrt = params.checked_names(c.names(args.wrt), "--wrt")
+    states = c.state_list(args.states, params)
+    check_prediction_memory(scenario, params, samples=args.samples, eps_count=len(eps),
+                            reinit=args.reinit, horizon=args.horizon, dt=args.dt,
+                            itemsize=4 if args.float32 else 8)
+    say, progress = c.status(args), c.progress_enabled(args)
+    say(f"nominal closed-loop run of {scenario.name} ({c.COMPILES})")
     t0 = time.perf_counter()
     protocol = make_protocol(scenario, params, reinit=args.reinit, horizon=args.horizon,
                              dt=args.dt, solve=solve)
+    say.done()
     nominal_s, W = time.perf_counter() - t0, protocol.ts.shape[0]
     print(f"{scenario.name}: {W} windows of {args.horizon:g} s every {args.reinit:g} s, "
           f"{args.samples} samples per eps, {W * (args.samples + 1)} rollouts per eps, on "
-          f"{jax.device_count()} device(s)")
+          f"{jax.device_count()} device(s)", flush=True)
+    say(f"predicting (the first eps {c.COMPILES})")
     study = disturbance_predictions(
-        scenario, params, wrt=c.names(args.wrt), eps=c.floats(args.eps, "--eps"),
-        samples=args.samples, seed=args.seed, quantiles=c.floats(args.quantiles, "--quantiles"),
-        states=None if args.states == "all" else c.names(args.states),
-        chunk_size=args.chunk_size, progress=args.progress, solve=solve, protocol=protocol,
-        on_eps=_eps_line)
+        scenario, params, wrt=wrt, eps=eps, samples=args.samples, seed=args.seed,
+        quantiles=quantiles, states=states, chunk_size=args.chunk_size, progress=progress,
+        solve=solve, protocol=protocol, on_eps=_eps_line)
+    say.done()
     study.seconds["nominal run"] = nominal_s
     arrays, timings = study.arrays(), {k: round(v, 3) for k, v in study.seconds.items()}
     if args.beyond:
         arrays.update(_beyond(args, study, params, solve, timings))
-    if args.out:
-        meta = c.run_metadata(args, params, scenario, **study.metadata(), timings_s=timings,
-                              **c.devices_metadata())
-        c.write_npz(args.out, arrays, meta, PREDICT)
-    if args.plot:
-        from ..plotting import prediction_figures
-
-        c.write_figures(args.plot, prediction_figures(arrays, scenario.name))
+    c.write_outputs(args, arrays, PREDICT,
+                    lambda: c.run_metadata(args, params, scenario, **study.metadata(),
+                                           timings_s=timings, **c.devices_metadata()),
+                    lambda: c.figures("prediction_figures", arrays, scenario.name))
     return 0
 
 

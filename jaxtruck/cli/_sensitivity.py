@@ -27,15 +27,23 @@ def register(sub):
                    help="also the x_t/y_t sensitivity ratio to C_alpha,s over speed and steering")
     c.add_out(p, "SENS.npz", "DIR")
     c.add_solver(p, 1e-8, 1e-10)
+    c.add_progress(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    params, scenario, wrt = c.load_params(args), c.scenario(args), c.names(args.wrt)
+    c.check_args(args, files=("out",), dirs=("plot",))
+    params, scenario = c.load_params(args), c.scenario(args)
+    wrt = params.checked_names(c.names(args.wrt), "--wrt")
+    if args.closed_loop and scenario.path is None:
+        raise c.UsageError(f"--closed-loop needs a path scenario (a road or a route); "
+                           f"{scenario.name} has none")
+    c.status(args)(f"sensitivities of {scenario.name} by {args.method} (each step "
+                   f"{c.COMPILES})")
     study = sensitivity_study(
         scenario, params, wrt, method=args.method, closed_loop=args.closed_loop,
         rank=args.rank, sweep=args.sweep, solve=c.solve(args),
-        on_step=lambda label, s: print(f"{label}: {s:.2f} s (incl. compile)"))
+        on_step=lambda label, s: print(f"{label}: {s:.2f} s (incl. compile)", flush=True))
     summary, sens = study.summary(), study.sens
     for i, name in enumerate(sens.wrt):
         print(f"  {name:24s} [{params.unit_of(name)}] = {float(sens.values[i]):.6g}: largest "
@@ -45,16 +53,11 @@ def run(args) -> int:
         for sig, top in summary["ranking"].items():
             print(f"  {sig:10s} " + ", ".join(f"{n} {v:.3g}" for n, v in top))
     arrays = study.arrays()
-    if args.out:
-        meta = c.run_metadata(
-            args, params, scenario, method=args.method,
-            loop="closed" if args.closed_loop else "open", wrt=list(wrt),
-            units={**dict(zip(sens.names, sens.units)), "t": "s"},
-            parameter_units={w: params.unit_of(w) for w in wrt},
-            timings_s={k: round(v, 3) for k, v in study.seconds.items()})
-        c.write_npz(args.out, arrays, meta, SENSITIVITY)
-    if args.plot:
-        from ..plotting import sensitivity_figures
-
-        c.write_figures(args.plot, sensitivity_figures(arrays, scenario.name, args.closed_loop))
+    c.write_outputs(args, arrays, SENSITIVITY, lambda: c.run_metadata(
+        args, params, scenario, method=args.method,
+        loop="closed" if args.closed_loop else "open", wrt=list(wrt),
+        units={**dict(zip(sens.names, sens.units)), "t": "s"},
+        parameter_units={w: params.unit_of(w) for w in wrt},
+        timings_s={k: round(v, 3) for k, v in study.seconds.items()}),
+        lambda: c.figures("sensitivity_figures", arrays, scenario.name, args.closed_loop))
     return 0

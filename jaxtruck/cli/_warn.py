@@ -41,19 +41,28 @@ def register(sub):
     c.add_devices(p, "plants")
     c.add_out(p, "WARN.npz", "DIR")
     c.add_solver(p, 1e-6, 1e-8)
+    c.add_progress(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    params, scenario, wrt = c.load_params(args), c.scenario(args), c.names(args.wrt)
-    if scenario.path is None:
-        raise c.UsageError(f"warn needs a closed-loop scenario (a road or a route), got "
-                           f"{args.scenario}")
+    c.check_args(args, files=("out",), dirs=("plot",))
     c.at_least(1, plants=args.plants, samples=args.samples)
     if not 0 < args.eps < 1:
         raise c.UsageError(f"--eps must lie in (0, 1) (a fraction), got {args.eps}")
+    c.positive(interval=(args.interval, "s"), horizon=(args.horizon, "s"),
+               roll_limit=(args.roll_limit, "deg"), ltr_limit=(args.ltr_limit, "-"))
+    params, scenario = c.load_params(args), c.scenario(args)
+    wrt = params.checked_names(c.names(args.wrt), "--wrt")
+    if scenario.path is None:
+        raise c.UsageError(f"warn needs a closed-loop scenario (a road or a route), got "
+                           f"{args.scenario}")
+    known = ROLLOVER + LANE_DEPARTURE
     indicators = (ROLLOVER + (() if scenario.name == "increasing-curve" else LANE_DEPARTURE)
                   if args.indicators == "auto" else c.names(args.indicators))
+    unknown = [i for i in indicators if i not in known]
+    if unknown or not indicators:
+        raise c.UsageError(f"--indicators: unknown {unknown}; known: {', '.join(known)}")
     adaptation = SpeedAdaptation(limits=Limits.from_degrees(args.roll_limit, args.ltr_limit),
                                  indicators=indicators, interval=args.interval,
                                  horizon=args.horizon)
@@ -62,9 +71,12 @@ def run(args) -> int:
           f"{args.interval:g} s over {args.horizon:g} s; indicators {', '.join(indicators)}; "
           f"on {jax.device_count()} device(s)")
     t0 = time.perf_counter()
+    say = c.status(args)
     ev = evaluate(TractorSemitrailer(), scenario, Uniform.relative(params, wrt, args.eps),
                   plants=args.plants, samples=args.samples, seed=args.seed,
-                  adaptation=adaptation, solve=c.solve(args))
+                  adaptation=adaptation, solve=c.solve(args),
+                  log=lambda stage: say(f"{stage} ({c.COMPILES})"))
+    say.done()
     s = {**ev.summary(), "timings_s": {"evaluation": round(time.perf_counter() - t0, 3)}}
     width = max(len(name) for name in s["table"])
     print(f"\n{'':{width}}  {'without':>10}  {'with':>10}")
@@ -77,15 +89,10 @@ def run(args) -> int:
         print(f"nominal plant: first {w['level']} at {w['t_s']:g} s: {w['message']}")
     print(f"timings [s]: {s['timings_s']}")
     arrays = ev.arrays(scenario.route_end)
-    if args.out:
-        c.write_npz(args.out, arrays, _metadata(args, params, scenario, wrt, adaptation, s),
-                    WARN)
-    if args.plot:
-        from ..plotting import warn_figures
-
-        c.write_figures(args.plot, warn_figures(arrays, scenario.name, eps=args.eps,
-                                                plants=args.plants,
-                                                roll_limit_deg=args.roll_limit))
+    c.write_outputs(args, arrays, WARN,
+                    lambda: _metadata(args, params, scenario, wrt, adaptation, s),
+                    lambda: c.figures("warn_figures", arrays, scenario.name, eps=args.eps,
+                                      plants=args.plants, roll_limit_deg=args.roll_limit))
     return 0
 
 

@@ -5,30 +5,37 @@ without pickle, JSON, text and figures."""
 import json
 import os
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
+
+
+WRITING = threading.RLock()
+"""Held while a file is written: whoever ends the process early (the command line's Ctrl-C
+watcher) waits for it, so no write is cut off half-way."""
 
 
 def atomic_write(path: str | os.PathLike, write) -> Path:
     """Write through a temporary file in the same folder, then rename: a reader never sees a
     half-written file, and an interrupted write leaves the old file (or none)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with WRITING:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                write(fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600: give normal permissions
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
     return path
 
 

@@ -27,7 +27,7 @@ from ._sets import (
     sensitivity_figures as sensitivity_figures,
     warn_figures as warn_figures,
 )
-from ._style import STYLE as STYLE, save_figures as save_figures
+from ._style import STYLE as STYLE, figure_formats as figure_formats, save_figures as save_figures
 from ._uncertainty import plot_prediction as plot_prediction, plot_propagation as plot_propagation
 
 

@@ -18,6 +18,13 @@ STYLE: dict[Any, Any] = {"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3
                          "font.size": 9, "axes.titlesize": 9, "legend.fontsize": 8}
 
 
+def figure_formats() -> set[str]:
+    """The file suffixes (without the dot) matplotlib can write a figure as."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return set(FigureCanvasBase.get_supported_filetypes())
+
+
 def save_figures(figs: dict, directory: str | os.PathLike,
                  suffixes: tuple[str, ...] = ("png",)) -> list[str]:
     """Write each figure of `figs` ({name: Figure}) as `<directory>/<name>.<suffix>`

@@ -2,7 +2,7 @@
 without adaptation (the scenario as it is) and with it (`adapt`), compared (`Evaluation`)."""
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import equinox as eqx
 import jax
@@ -258,12 +258,14 @@ def evaluate(model: TractorSemitrailer, scenario: Scenario,
              distribution: AbstractDistribution, *, plants: int = 50, samples: int = 100,
              seed: int = 0, adaptation: SpeedAdaptation | None = None,
              oscillation_threshold: float = OSCILLATION_RATE, devices: Sequence | None = None,
-             solve: SolveConfig | None = None, **legacy) -> Evaluation:
+             solve: SolveConfig | None = None, log: Callable[[str], None] | None = None,
+             **legacy) -> Evaluation:
     """Draw `plants` true vehicles and `samples` disturbance models (other draws, the
     supervisor's) from `distribution` (seeded by `seed`) and run each plant through `scenario`
     without and with speed adaptation (`adapt`); see `Evaluation`.
     `oscillation_threshold` [rad/s]: roll-rate magnitude for counting sign changes (0.02 rad/s
-    = 1.1 deg/s). `solve`: the `SolveConfig` of the true plants."""
+    = 1.1 deg/s). `solve`: the `SolveConfig` of the true plants. `log(stage)` is called as
+    each of the two stages starts (progress for a command line)."""
     solve = solve_config(solve, "evaluate", legacy)
     for name, v in (("plants", plants), ("samples", samples)):
         if v < 1:
@@ -274,6 +276,8 @@ def evaluate(model: TractorSemitrailer, scenario: Scenario,
     true = jax.vmap(distribution.params_of)(values)
     models = distribution.sample(key_models, samples)
     nominal = distribution.params
+    if log is not None:
+        log(f"{plants} plants without adaptation")
     base = rollout(model, scenario, true, outputs=True, devices=devices, solve=solve)
     tr = base.trajectory
     if scenario.path is None:
@@ -290,6 +294,9 @@ def evaluate(model: TractorSemitrailer, scenario: Scenario,
     both = jax.tree.map(lambda a, b: np.concatenate([np.asarray(a), np.stack([b, b])]), true,
                         jax.tree.map(np.asarray, nominal))
     on = np.r_[np.ones(plants, bool), True, False]
+    if log is not None:
+        log(f"{plants} plants and the nominal one with adaptation ({samples} models predicted "
+            f"at every decision)")
     full = adapt(model, scenario, both, models, nominal=nominal, adaptation=adaptation,
                  enabled=on, devices=devices, solve=solve)
 

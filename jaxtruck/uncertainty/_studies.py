@@ -6,6 +6,7 @@ and a sensitivity study with its open-loop counterpart, ranking and sweep
 """
 
 import dataclasses
+import os
 import time
 from collections.abc import Callable, Sequence
 
@@ -13,7 +14,7 @@ import numpy as np
 
 from .._errors import InputError
 from ..io import eps_prefix
-from ..model import PAPER_PARAMETERS, TruckParams
+from ..model import PAPER_PARAMETERS, TruckParams, state_names
 from ..sim import Scenario, SolveConfig
 from ._distributions import Uniform
 from ._propagation import (
@@ -25,7 +26,7 @@ from ._propagation import (
     unscented,
     worst_case,
 )
-from ._protocol import Prediction, Protocol, make_protocol, predict
+from ._protocol import Prediction, Protocol, check_windows, make_protocol, predict
 from ._rollout import STATUS
 from ._sensitivity import Importance, Sensitivities, importance, sensitivities
 from ._sweep import Sweep, speed_steer_sweep
@@ -96,6 +97,9 @@ def disturbance_predictions(scenario: Scenario, params: TruckParams, *,
     `on_eps(eps, prediction, seconds)` is called after each eps."""
     eps, quantiles, wrt = tuple(float(e) for e in eps), tuple(quantiles), tuple(wrt)
     _check_predictions(eps, samples, quantiles, chunk_size)
+    if protocol is None:
+        check_prediction_memory(scenario, params, samples=samples, eps_count=len(eps),
+                                reinit=reinit, horizon=horizon, dt=dt)
     t0 = time.perf_counter()
     if protocol is None:
         protocol = make_protocol(scenario, params, reinit=reinit, horizon=horizon, dt=dt,
@@ -117,6 +121,58 @@ def disturbance_predictions(scenario: Scenario, params: TruckParams, *,
             on_eps(e, predictions[e], seconds[f"eps {e:g}"])
     return DisturbancePredictions(protocol, wrt, eps, predictions, quantiles, states, seconds,
                                   samples, seed)
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new computation on this machine (Linux `MemAvailable`,
+    else the free physical pages; 0 when unknown)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+def prediction_memory(scenario: Scenario, params: TruckParams, *, samples: int,
+                      eps_count: int, reinit: float = 1.0, horizon: float = 5.0,
+                      dt: float = 0.05, itemsize: int = 8) -> tuple[int, str]:
+    """(bytes, how they add up) that `disturbance_predictions` holds at its peak: every
+    eps's predictions of all states (W windows x (samples + 1) models x T times x n states,
+    plus each member's status and regime exits) and one more eps's worth while a batch is
+    gathered. Known before anything runs; `InputError` for windows that do not fit the
+    scenario (as `make_protocol`)."""
+    (reinit_steps, horizon_steps), n_t = check_windows(scenario, reinit, horizon, dt)
+    W = (round(scenario.duration / scenario.dt_save) - horizon_steps) // reinit_steps + 1
+    T = n_t + 1
+    n = len(state_names(params.axles))
+    per_member = (T * n + len(params.axles.station_names()) + 3) * itemsize
+    total = (eps_count + 1) * W * (samples + 1) * per_member
+    how = (f"{eps_count} eps x {W} windows x {samples + 1} models x {T} times x {n} states x "
+           f"{itemsize} bytes, and one eps more while a batch is gathered")
+    return total, how
+
+
+def check_prediction_memory(scenario: Scenario, params: TruckParams, *, samples: int,
+                            eps_count: int, reinit: float = 1.0, horizon: float = 5.0,
+                            dt: float = 0.05, itemsize: int = 8,
+                            available: int | None = None) -> int:
+    """`InputError` (before any computation) when `prediction_memory` exceeds 80 % of the
+    `available` memory (default `available_memory()`); returns the estimate [bytes]."""
+    need, how = prediction_memory(scenario, params, samples=samples, eps_count=eps_count,
+                                  reinit=reinit, horizon=horizon, dt=dt, itemsize=itemsize)
+    have = available_memory() if available is None else available
+    if have and need > 0.8 * have:
+        raise InputError(
+            f"predictions need about {need / 1e9:.3g} GB of memory ({how}); {have / 1e9:.3g} "
+            f"GB are available: use fewer samples (--samples), fewer eps values (--eps), "
+            f"fewer windows (a longer --reinit) or fewer times (a larger --dt)")
+    return need
 
 
 def _check_predictions(eps, samples, quantiles, chunk_size):
