@@ -2,6 +2,8 @@
 keeps its two commands, every generated table of the site can be made from the committed
 JSON, and no text of the project speaks of how it was made."""
 
+import ast
+import os
 import re
 import subprocess
 import sys
@@ -144,3 +146,82 @@ def test_the_repository_uses_no_deprecated_module_path():
                 if OLD_IMPORT.search(line):
                     hits.append(f"{path.relative_to(ROOT)}:{i}: {line.strip()}")
     assert not hits, "\n".join(hits)
+
+
+# ------------------------------------------------------------------ the docs' code examples
+# Every ```python block of the documentation runs: the blocks of one page in order, in one
+# namespace, as a reader would paste them. A block directly after `<!-- not-run: reason -->`
+# is left out (a fragment that needs the reader's own file or cluster, or a signature).
+DOC_PAGES = sorted((ROOT / "docs").rglob("*.md"))
+PYTHON_BLOCK = re.compile(r"^(?:<!--(?P<comment>[^\n]*?)-->\n)?```python\n(?P<code>.*?)^```",
+                          re.M | re.S)
+NOT_RUN = re.compile(r"\s*not-run\b:?\s*(?P<reason>.*?)\s*$")
+
+
+def python_blocks(page: Path) -> list[tuple[int, str, str | None]]:
+    """(line, code, the not-run reason or None) of each python block of a page."""
+    text = page.read_text()
+    blocks = []
+    for m in PYTHON_BLOCK.finditer(text):
+        line = text.count("\n", 0, m.start("code"))  # the line of the fence, 1-based
+        marker = NOT_RUN.fullmatch(m.group("comment") or "")
+        blocks.append((line, m.group("code"), marker.group("reason") if marker else None))
+    return blocks
+
+
+PAGES_WITH_CODE = [p for p in DOC_PAGES if python_blocks(p)]
+
+
+def test_the_docs_have_python_examples():
+    assert len(PAGES_WITH_CODE) >= 10, PAGES_WITH_CODE
+    # every fence that opens a python block is found by the pattern the test runs with
+    for page in DOC_PAGES:
+        assert page.read_text().count("```python\n") == len(python_blocks(page)), page
+
+
+def test_every_python_block_of_the_docs_parses_or_says_why_not():
+    bad = []
+    for page in DOC_PAGES:
+        for line, code, reason in python_blocks(page):
+            where = f"{page.relative_to(ROOT)}:{line}"
+            if reason is not None:
+                if not reason:
+                    bad.append(f"{where}: a not-run marker without a reason")
+                continue
+            try:
+                ast.parse(code, filename=where)
+            except SyntaxError as e:
+                bad.append(f"{where}: {e}")
+        # a marker anywhere else would skip nothing
+        markers = len(re.findall(r"<!--\s*not-run\b", page.read_text()))
+        if markers != sum(reason is not None for _, _, reason in python_blocks(page)):
+            bad.append(f"{page.relative_to(ROOT)}: a not-run marker not directly before a "
+                       "```python block")
+    assert not bad, "\n".join(bad)
+
+
+# pages whose examples run minutes on 2 cores (measured: paper 489 s, estimation 183 s,
+# uncertainty 164 s, safety 115 s): in the slow suite; the others (about 5 min) in extended
+SLOW_PAGES = {"guide/paper", "guide/estimation", "guide/uncertainty", "guide/safety"}
+
+
+def _page_id(page: Path) -> str:
+    return str(page.relative_to(ROOT / "docs").with_suffix(""))
+
+
+@pytest.mark.parametrize("page", [
+    pytest.param(p, marks=pytest.mark.slow if _page_id(p) in SLOW_PAGES else pytest.mark.extended)
+    for p in PAGES_WITH_CODE], ids=_page_id)
+def test_the_python_examples_of_a_docs_page_run(page, tmp_path):
+    parts = [f"# {page.relative_to(ROOT)}:{line}\n{code}"
+             for line, code, reason in python_blocks(page) if reason is None]
+    script = tmp_path / f"{page.stem}.py"
+    script.write_text("\n".join(parts))
+    (tmp_path / "data").symlink_to(ROOT / "data")  # the examples read data/ from the root
+    env = dict(os.environ)
+    if "jax_enable_x64" not in script.read_text():
+        env["JAX_ENABLE_X64"] = "1"
+    env.setdefault("MPLBACKEND", "Agg")
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          cwd=tmp_path, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-4000:]
