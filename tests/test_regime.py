@@ -46,6 +46,7 @@ def test_lift_off_is_when_the_saved_normal_load_first_reaches_zero(ramp):
     assert 0.9 < cols["LTR_t"][k] < 0.995
     assert int(exits.code) == 1 and np.isinf(exits.low_speed) and np.isinf(exits.reversing)
     assert exits.describe(P) == [f"wheel lift-off: drive_L from {lift[2]:.2f} s"]
+    assert np.array_equal(np.asarray(traj.exits.lift_off), lift)  # the property, same
 
 
 def test_mirrored_steering_lifts_the_mirrored_wheel_at_the_same_time(ramp):

@@ -77,7 +77,7 @@ def _first(t, flag, axis):
     return jnp.min(jnp.where(flag, t, jnp.inf), axis=axis)
 
 
-def regime_exits(traj, params: TruckParams, model: TractorSemitrailer | None = None
+def regime_exits(traj, params: TruckParams | None, model: TractorSemitrailer | None = None
                  ) -> RegimeExits:
     """The `RegimeExits` of a trajectory simulated with `params`: from its outputs when it has
     them (any batch axes), else from `model.regime_flags` at every saved time (one run;
@@ -85,11 +85,11 @@ def regime_exits(traj, params: TruckParams, model: TractorSemitrailer | None = N
     model = TractorSemitrailer() if model is None else model
     if traj.outputs is not None:
         lift, low = traj.outputs.lift_off > 0.5, traj.outputs.low_speed > 0.5
-    elif traj.x.ndim == 2:
+    elif traj.x.ndim == 2 and params is not None:
         lift, low = jax.vmap(model.regime_flags, in_axes=(0, 0, None))(traj.x, traj.u, params)
     else:
-        raise ValueError("regime_exits of a batch without outputs: call it under jax.vmap, "
-                         "one run and its parameter set at a time")
+        raise ValueError("regime_exits of a run without outputs needs its parameter set, and "
+                         "of a batch without outputs jax.vmap: one run at a time")
     t = jnp.asarray(traj.t)
     return RegimeExits(lift_off=_first(t[..., None], lift, -2), low_speed=_first(t, low, -1),
                        reversing=_first(t, traj.x[..., I_VX] < 0, -1))

@@ -102,6 +102,17 @@ class Trajectory(eqx.Module):
         ok = self.result == dfx.RESULTS.successful
         return ok & jnp.all(jnp.isfinite(self.x), axis=(-2, -1))
 
+    @property
+    def exits(self):
+        """Where the run left the model's regime (a `RegimeExits`: first wheel lift-off per
+        station, low speed, reversing [s]), from its outputs; None without them (then
+        `regime_exits(traj, params)`)."""
+        if self.outputs is None:
+            return None
+        from ._regime import regime_exits
+
+        return regime_exits(self, None)  # from the outputs, which need no parameters
+
     def named(self) -> TruckState:
         """The states as a `TruckState` (arrays over time)."""
         return TruckState.unravel(self.x)
