@@ -126,6 +126,10 @@ def test_adaptation_checks_on_unknown_plants(ic_eval):
     assert np.all(ic_eval.time_lost > 0)  # it did slow down
     rows = {name: (x, y) for name, x, y in ic_eval.table()}
     assert rows["plants exceeding the LTR limit [%]"][1] == 0.0
+    # a wheel lifts only near |LTR| = 1 (0.8 is the limit): never with adaptation
+    assert not a.lifted.any() and rows["plants with a wheel lift-off [%]"][1] == 0.0
+    assert np.all(b.peak[b.lifted, 2] * 0.8 > 0.9)
+    assert rows["plants with a wheel lift-off [%]"][0] == pytest.approx(100 * b.lifted.mean())
     # the nominal plant with adaptation: slower, and never over a limit
     nom = ic_eval.nominal_with
     on_route = nom.s[0] <= jt.increasing_curve().route_end

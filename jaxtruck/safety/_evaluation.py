@@ -35,7 +35,9 @@ class Outcome(eqx.Module):
     - `oscillations` `(P,)`: sign changes of the trailer roll rate above the threshold;
     - `lane_events` `(P,)`: lane-departure events (the lane ratio rising above 1);
     - `min_speed` `(P,)` [m/s]: the lowest longitudinal speed;
-    - `failed` `(P,)`: the plant's solve failed before `t_complete`.
+    - `failed` `(P,)`: the plant's solve failed before `t_complete`;
+    - `lifted` `(P,)`: a wheel of the plant lifted off during the run (it left the model's
+      regime, `sim.regime_exits`).
     """
 
     t_complete: np.ndarray
@@ -45,6 +47,7 @@ class Outcome(eqx.Module):
     lane_events: np.ndarray
     min_speed: np.ndarray
     failed: np.ndarray
+    lifted: np.ndarray | None = None
 
     @property
     def exceeded(self) -> np.ndarray:
@@ -146,6 +149,8 @@ class Evaluation(eqx.Module):
             ("peak trailer roll, max [deg]", *both(lambda o: deg * np.max(o.peak_roll_s[ok]))),
             ("plants exceeding the roll limit [%]", *both(lambda o: pct(o.roll_exceeded))),
             ("plants exceeding the LTR limit [%]", *both(lambda o: pct(o.exceeded[:, 2]))),
+            ("plants with a wheel lift-off [%]", *both(
+                lambda o: np.nan if o.lifted is None else pct(o.lifted))),
             ("peak |LTR| / limit, mean [-]", *both(lambda o: np.mean(o.peak[ok, 2]))),
             (f"roll-rate sign changes above {deg * self.oscillation_threshold:.3g} deg/s, "
              f"mean [-]", *both(lambda o: np.mean(o.oscillations[ok]))),
@@ -254,6 +259,14 @@ WARN_LAYOUT = WARN.text()
 `jaxtruck.io.WARN`."""
 
 
+@eqx.filter_jit
+def _lifted(model, x, u, params):
+    """`(P,)` whether a wheel is off the ground at any saved time of each plant's run."""
+    per_time = jax.vmap(model.regime_flags, in_axes=(0, 0, None))
+    lift, _ = jax.vmap(per_time)(x, u, params)
+    return jnp.any(lift, axis=(-2, -1))
+
+
 def evaluate(model: TractorSemitrailer, scenario: Scenario,
              distribution: AbstractDistribution, *, plants: int = 50, samples: int = 100,
              seed: int = 0, adaptation: SpeedAdaptation | None = None,
@@ -308,7 +321,11 @@ def evaluate(model: TractorSemitrailer, scenario: Scenario,
     # a failure counts when it comes before the route is complete
     t_fail = np.where(run.step_status != 0, run.t_decision[None], np.inf).min(axis=1)
     failed = t_fail <= np.nan_to_num(adapted.t_complete, nan=np.inf)
-    adapted = eqx.tree_at(lambda o: o.failed, adapted, failed)
+    lifted = np.asarray(_lifted(model, jnp.asarray(run.x), jnp.asarray(run.u), true))
+    adapted = eqx.tree_at(lambda o: (o.failed, o.lifted), adapted, (failed, lifted),
+                          is_leaf=lambda v: v is None)
+    base_out = eqx.tree_at(lambda o: o.lifted, base_out, base.lifted,
+                           is_leaf=lambda v: v is None)
     return Evaluation(baseline=base_out, adapted=adapted, run=run, nominal_with=nominal_with,
                       nominal_without=nominal_without, baseline_t=np.asarray(tr.t[0]),
                       baseline_roll_s=np.asarray(tr.x[..., names.index("roll_s")]),
