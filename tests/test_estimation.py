@@ -86,9 +86,8 @@ FREE = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha", "
 def test_noise_free_recovery_of_nine_parameters_started_30_percent_off():
     """The recovery check: 8 or more free parameters started 30 % off, recovered to 0.5 %
     (Levenberg-Marquardt, output error, two runs; about 2 minutes). Multiple shooting from
-    this far off on these short runs stops short (measured: 3 s segments, trailer.h 4.9 % off
-    and one parameter 71 %): its nodes absorb what the slow roll dynamics would tell; it is
-    checked on the shipped data set below."""
+    this far off on these short runs stops short: its nodes absorb what the slow roll
+    dynamics would tell; it is checked on the shipped data set below."""
     exps = [Experiment.from_recording(_recording(sc, sc.name)) for sc in (SINE, RAMP)]
     factors = jnp.array([1.3, 0.7, 1.3, 0.7, 1.3, 0.7, 1.3, 0.7, 1.3])
     start = P.with_values(FREE, P.values(FREE) * factors)
@@ -383,7 +382,7 @@ def test_shipped_data_estimates_within_three_standard_errors_and_held_out_fit(lo
     """The shipped data set (noise at the documented levels): the eight parameters its truth
     changes, fitted from the nominal values on five runs, each within 3 standard errors of
     the truth; the held-out slalom and acceleration runs fit >= 95 % on every measured output
-    (measured: 96.1-99.5 %; about 5 minutes)."""
+    (measured: 96.1-99.5 %, the noise-limited caps 96.2-99.5 %; about 5 minutes)."""
     from pathlib import Path
 
     from jaxtruck.estimation import fits
