@@ -211,7 +211,7 @@ def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
     (the noise floor) and below a tenth of the physics'; the fitted stiffnesses are
     identified and within 3 standard errors of the truth; the physics misses at least 20 of
     the 28 held-out signals. About 8 minutes."""
-    from jaxtruck.estimation import fit, fits, predictions, signal_scales
+    from jaxtruck.estimation import fit, fits, noise_levels, predictions
     from jaxtruck.model import SaturationResidual
 
     plant, truth, train, test = _saturating_data()
@@ -222,11 +222,12 @@ def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
     hyb = fit(hybrid, phys.params, train, free, method="lm", learn="tyre", steps=100,
               weight_decay=1e-2)
     assert hyb.success and np.all(np.isfinite(hyb.std)) and not hyb.unidentifiable.any()
-    # the noise floor: the loss of the data's true model, 0.5 sum ((y - yhat) / scale)^2
-    scales = signal_scales(train)
-    floor = sum(0.5 * np.nansum(np.where(
-        np.asarray(e.mask), (np.asarray(e.y) - yhat) / np.array([scales[n] for n in e.measured]),
-        0.0) ** 2) for e, yhat in zip(train, predictions(plant, truth, train)))
+    # the noise floor: the loss of the data's true model, 0.5 sum ((y - yhat) / sigma)^2 with
+    # the fit's own weights (each signal's noise level)
+    floor = sum(0.5 * np.nansum(np.where(np.asarray(e.mask), (np.asarray(e.y) - yhat) / sigma,
+                                         0.0) ** 2)
+                for e, yhat, sigma in zip(train, predictions(plant, truth, train),
+                                          noise_levels(train)))
     assert hyb.loss_history[-1] < 1.05 * floor < 0.1 * phys.loss_history[-1], (
         hyb.loss_history[-1], floor, phys.loss_history[-1])
     errors = np.abs(hyb.values - np.array([truth.get(n) for n in free])) / hyb.std
