@@ -207,7 +207,7 @@ def test_hybrid_against_physics_alone_on_held_out_saturating_runs():
     physics "misses" is one where it is below 95 % and more than 5 points below the data's
     true model: where the true model itself is within 5 points of the physics, no model can
     gain 5 (on the 3 deg ramp the true model's tractor roll fit is 87.8 %, the physics'
-    86.8 %). Also: LM converges; the training loss comes to within 5 % of the true model's
+    85.0 %). Also: LM converges; the training loss comes to within 5 % of the true model's
     (the noise floor) and below a tenth of the physics'; the fitted stiffnesses are
     identified and within 3 standard errors of the truth; the physics misses at least 20 of
     the 28 held-out signals. About 8 minutes."""
