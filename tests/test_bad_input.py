@@ -4,6 +4,7 @@ that fail the test if called) and without a file written. Run in process: no cas
 compiles or simulates anything."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -95,7 +96,7 @@ def test_bad_input_is_one_line_and_exit_2_before_any_computation(argv, words, no
     out, err = capsys.readouterr()
     lines = err.strip().splitlines()
     assert len(lines) == 1, lines
-    assert lines[0].startswith("jaxtruck: error: ") or "error:" in lines[0], lines[0]
+    assert re.match(r"jaxtruck( [a-z-]+)?: error: ", lines[0]), lines[0]  # (argparse: + cmd)
     assert all(w in lines[0] for w in words), (words, lines[0])
     assert "Traceback" not in err
     assert sorted(p.name for p in no_compute.rglob("*")) == before  # nothing written

@@ -4,6 +4,7 @@
 any computation, reading the options into library objects, and writing files."""
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -136,16 +137,15 @@ def _writable_folder(path: Path, flag: str, given) -> None:
                          f"choose a folder you can write to")
 
 
-def check_file_out(flag: str, given, suffixes: tuple[str, ...] | None = None,
-                   figure: bool = False) -> None:
+def check_file_out(flag: str, given, figure: bool = False) -> None:
     """Before any computation: the output file `given` of `flag` can be written (not a folder,
-    in a folder this user can write to, with a suffix of `suffixes`, or a figure format)."""
+    in a folder this user can write to; a `figure` in a format matplotlib writes)."""
     if given is None:
         return
     path = Path(given)
     if path.is_dir():
         raise UsageError(f"{flag} {given} is a folder; give a file name "
-                         f"(for example {path / ('out' + (suffixes or ('.npz',))[0])})")
+                         f"(for example {path / 'out.npz'})")
     suffix = path.suffix.lower()
     if figure:
         from ..plotting import figure_formats
@@ -155,12 +155,10 @@ def check_file_out(flag: str, given, suffixes: tuple[str, ...] | None = None,
             kind = repr(suffix) if suffix else "a name without a suffix"
             raise UsageError(f"{flag} {given}: matplotlib cannot write a figure as {kind}; "
                              f"use one of {', '.join('.' + f for f in sorted(formats))}")
-    elif suffixes and suffix not in suffixes:
-        raise UsageError(f"{flag} {given} must end in {' or '.join(suffixes)}")
     _writable_folder(path, flag, given)
 
 
-def check_dir_out(flag: str, given, empty_of: tuple[str, ...] = ()) -> None:
+def check_dir_out(flag: str, given) -> None:
     """Before any computation: `given` is (or can become) a folder this user can write to."""
     if given is None:
         return
@@ -194,8 +192,6 @@ def check_args(args, files=(), figures=(), dirs=()) -> None:
 
 def check_solver(args) -> None:
     """--rtol / --atol: positive, finite, rtol < 1."""
-    import math
-
     if not hasattr(args, "rtol"):
         return
     for flag, v in (("--rtol", args.rtol), ("--atol", args.atol)):
@@ -257,14 +253,13 @@ def floats(text: str, what: str) -> list[float]:
         raise UsageError(f"{what} must be comma-separated numbers, got {text!r}") from None
 
 
-def fractions(text: str, flag: str, low: float = 0.0, high: float = 1.0,
-              closed: bool = False) -> list[float]:
-    """Comma-separated numbers in (low, high) (`closed`: [low, high]), at least one."""
+def fractions(text: str, flag: str, closed: bool = False) -> list[float]:
+    """Comma-separated distinct numbers in (0, 1) (`closed`: [0, 1]), at least one."""
     v = floats(text, flag)
-    inside = (lambda x: low <= x <= high) if closed else (lambda x: low < x < high)
+    inside = (lambda x: 0 <= x <= 1) if closed else (lambda x: 0 < x < 1)
     if not v or not all(inside(x) for x in v):
-        raise UsageError(f"{flag} values must lie in {'[' if closed else '('}{low:g}, {high:g}"
-                         f"{']' if closed else ')'} (fractions), got {text!r}")
+        raise UsageError(f"{flag} values must lie in {'[0, 1]' if closed else '(0, 1)'} "
+                         f"(fractions), got {text!r}")
     if len(set(v)) != len(v):
         raise UsageError(f"{flag} names a value twice: {text!r}")
     return v

@@ -77,7 +77,7 @@ def install(grace: float = 1.0, cleanup: bool = False) -> None:
                      name="jaxtruck-interrupt").start()
 
 
-def _watch(reader, writer) -> None:
+def _watch(reader, writer) -> None:  # (`writer` held: the wakeup socket stays open)
     from ..io import WRITING
 
     while True:

@@ -2,6 +2,7 @@
 named arrays of the `simulate` layout (`arrays`), their units and a `summary`."""
 
 import dataclasses
+import functools
 import time
 
 import diffrax as dfx
@@ -38,7 +39,7 @@ class ScenarioRun:
         """The solve succeeded (whether or not the run left the model's regime)."""
         return bool(self.trajectory.success)
 
-    @property
+    @functools.cached_property
     def exits(self) -> RegimeExits:
         """Where the run left the model's regime (wheel lift-off, low speed, reversing)."""
         return regime_exits(self.trajectory, self.params)

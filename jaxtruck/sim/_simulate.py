@@ -35,6 +35,7 @@ from ..model import (
 from ._config import SolveConfig
 from ._controllers import AbstractController
 from ._paths import Path
+from ._regime import regime_exits
 from ._scenario import Scenario
 from ._solvers import rk4_scan
 
@@ -109,8 +110,6 @@ class Trajectory(eqx.Module):
         `regime_exits(traj, params)`)."""
         if self.outputs is None:
             return None
-        from ._regime import regime_exits
-
         return regime_exits(self, None)  # from the outputs, which need no parameters
 
     def named(self) -> TruckState:
