@@ -141,3 +141,33 @@ def test_magic_formula_fitted_to_saturating_runs():
     for run in ("slalom-0.06-0.25Hz", "slalom-50kmh-0.07-0.3Hz"):
         assert all(after[run][k] > before[run][k] for k in before[run]), (before, after)
     assert after["ramp-3deg"]["articulation"] < before["ramp-3deg"]["articulation"] - 10.0
+
+
+@pytest.mark.slow
+def test_magic_formula_fit_reaches_the_floor_when_the_truth_is_magic_formula():
+    """The control of the fit above: four of its five training manoeuvres, its noise and free
+    parameters, but recorded from a truck on matched Magic Formula tyres with LMUY = 0.8 (so
+    the truth is in the family being fitted). From LMUY = 1 and cornering stiffnesses 10 %
+    off, LM reaches the truth's own loss (the noise floor) and recovers LMUY and the
+    stiffnesses within a few standard errors. So the 20-times gap on the friction-circle data
+    is the tyre family, not the estimator. About 8 minutes on 2 cores."""
+    from jaxtruck.estimation import MEASURED, Experiment, fit, manoeuvre, synthetic_recording
+
+    names = ("LMUY", "LKY")
+    tuned = jt.MagicFormula.matched().tuned(names)
+    plant = jt.TractorSemitrailer(tyre=_with(tuned, tuned.free | {"LMUY": jnp.asarray(0.8)}))
+    truth = jt.TruckParams.nominal().update({"mu": 0.5})
+    train = [Experiment.from_recording(synthetic_recording(
+        plant, truth, manoeuvre(n), key=jax.random.key(i), dt=0.05,
+        measured=MEASURED["slalom"]))
+        for i, n in enumerate(("ramp-steer", "slalom", "lane-change", "sine-steer"))]
+    free = ("axles.front.C_alpha", "axles.drive.C_alpha", "axles.trailer.C_alpha")
+    true = np.array([truth.get(n) for n in free])
+    start = truth.update(dict(zip(free, true * np.array([0.9, 1.1, 0.9]))))
+    res = fit(jt.TractorSemitrailer(tyre=tuned), start, train, free, method="lm",
+              learn="tyre", steps=20)
+    floor = _loss(plant, truth, train)
+    assert res.loss_history[-1] < 1.01 * floor, (res.loss_history[-1], floor)
+    assert abs(float(res.model.tyre.free["LMUY"]) - 0.8) < 0.01, res.model.tyre.free
+    assert not res.unidentifiable.any() and np.all(np.abs(res.values - true) < 4 * res.std), (
+        (res.values - true) / res.std)
