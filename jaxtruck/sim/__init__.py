@@ -24,6 +24,7 @@ from ._controllers import (
     OpenLoop as OpenLoop,
     PathFollower as PathFollower,
     PISlip as PISlip,
+    Planned as Planned,
     PurePursuit as PurePursuit,
     Resumed as Resumed,
     SpeedLimited as SpeedLimited,

@@ -10,6 +10,7 @@ import abc
 
 import diffrax as dfx
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -96,10 +97,13 @@ class PurePursuit(eqx.Module):
     rate_max: Gain = eqx.field(converter=_f, default=0.5)  # [rad/s]
     tau: Gain = eqx.field(converter=_f, default=0.1)  # [s]
 
-    def command(self, path, px, py, yaw, speed, wheelbase):
-        """(delta_cmd [rad], arc length of the reference point [m], its lateral offset [m])."""
+    def command(self, path, px, py, yaw, speed, wheelbase, offset: RealScalar = 0.0):
+        """(delta_cmd [rad], arc length of the reference point [m], its lateral offset [m]).
+        With `offset` [m] (> 0 left) the goal lies that far beside the path, along its normal
+        at the goal: the reference point then follows the path shifted sideways."""
         s, lateral = path.project(px, py)
-        gx, gy = path.position(s + self.L_min + self.k_v * speed)
+        gx, gy, heading, _ = path.frame(s + self.L_min + self.k_v * speed)
+        gx, gy = gx - offset * jnp.sin(heading), gy + offset * jnp.cos(heading)
         dx, dy = gx - px, gy - py
         y_local = -dx * jnp.sin(yaw) + dy * jnp.cos(yaw)
         kappa = 2.0 * y_local / (dx**2 + dy**2)
@@ -202,6 +206,43 @@ class PathFollower(AbstractController):
 
     def __call__(self, t, x, z, params):
         return self.drive(x, z, params)
+
+
+class Planned(AbstractController):
+    """A `PathFollower` driven by a plan of time: from `t0` [s] its target speed is
+    min(profile(s), v(t - t0)) and its reference point follows the path shifted sideways by
+    d(t - t0) [m] (> 0 left), with v [m/s] and d [m] linear between `knots` equally spaced
+    `spacing` [s] apart and held beyond the last (what `safety.RobustPlanner` optimises).
+    Controller state: that of the follower (delta [rad], PI integral [m])."""
+
+    follower: PathFollower
+    speed: Float[AnyArray, " knots"]  # [m/s]
+    offset: Float[AnyArray, " knots"]  # [m]
+    t0: Gain = eqx.field(converter=_f)  # [s]
+    spacing: float = eqx.field(static=True, default=1.0)  # [s]
+
+    def init(self, x0, params):
+        return self.follower.init(x0, params)
+
+    def at(self, t):
+        """(target speed [m/s], lateral offset [m]) of the plan at time `t` [s]."""
+        tau = jnp.clip((t - self.t0) / self.spacing, 0.0, self.speed.shape[0] - 1.0)
+        i = jax.lax.stop_gradient(jnp.minimum(jnp.floor(tau), self.speed.shape[0] - 2.0))
+        i = i.astype(int)
+        w = tau - i
+        return ((1 - w) * self.speed[i] + w * self.speed[i + 1],
+                (1 - w) * self.offset[i] + w * self.offset[i + 1])
+
+    def __call__(self, t, x, z, params):
+        f = self.follower
+        v_plan, offset = self.at(t)
+        px, py, wheelbase = f.reference_point(x, params)
+        delta_cmd, s, _ = f.pursuit.command(f.path, px, py, x[SL_ANGLES][2], x[I_VX],
+                                            wheelbase, offset)
+        kappa, dI = f.pi(jnp.minimum(f.speed(s), v_plan) - x[I_VX], z[1])
+        u = jnp.stack([z[0], kappa, kappa]).astype(x.dtype)
+        dz = jnp.stack([f.pursuit.actuator(z[0], delta_cmd), dI]).astype(x.dtype)
+        return u, dz
 
 
 class SpeedLimited(AbstractController):
