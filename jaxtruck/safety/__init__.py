@@ -1,6 +1,7 @@
 """Safety: rollover and lane-departure indicators, their risk over an ensemble of predictions
-and warning levels, and the ensemble-based speed adaptation with its evaluation on plants the
-supervisor does not know.
+and warning levels, the ensemble-based speed adaptation with its evaluation on plants the
+supervisor does not know, and the robust planner that optimises speed and lane offset by
+gradient through the ensemble.
 """
 
 from ._adaptation import (
@@ -31,4 +32,28 @@ from ._indicators import (
     level as level,
     oscillations as oscillations,
     severity as severity,
+)
+from ._plan_eval import (
+    METHODS as METHODS,
+    PlanningComparison as PlanningComparison,
+    compare as compare,
+)
+from ._plan_online import OnlineDecision as OnlineDecision, OnlinePlanner as OnlinePlanner
+from ._plan_risk import (
+    RiskGradients as RiskGradients,
+    plan_risk as plan_risk,
+    risk_gradients as risk_gradients,
+)
+from ._plan_run import PlannedRun as PlannedRun, lane_margins as lane_margins, plan_run as plan_run
+from ._planning import (
+    PLAN_INDICATORS as PLAN_INDICATORS,
+    Context as Context,
+    Decision as Decision,
+    Plan as Plan,
+    PlanRisk as PlanRisk,
+    RobustPlanner as RobustPlanner,
+    Search as Search,
+    cvar as cvar,
+    decide as decide,
+    plan_ratios as plan_ratios,
 )

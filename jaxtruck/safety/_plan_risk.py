@@ -1,0 +1,78 @@
+"""The risk of a plan as a user-facing result: its value (`plan_risk`) and its gradients with
+respect to the plan and to the models' parameters (`risk_gradients`): what would make this
+plan unsafe, and which uncertain parameter drives the risk."""
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .._errors import InputError
+from ..model import TractorSemitrailer, TruckParams
+from ..sim import PathFollower, Scenario, SolveConfig
+from ..sim._config import solve_config
+from ._adaptation import _batch_size
+from ._planning import Plan, PlanRisk, RobustPlanner
+
+
+class RiskGradients(NamedTuple):
+    """`risk_gradients`' result: `risk` `(5,)` the CVaR of each of `PLAN_INDICATORS`;
+    `wrt_plan` a `Plan` whose `speed` and `offset` are `(5, K)`: d risk_i / d knot [1/(m/s)],
+    [1/m]; `wrt_params` a `TruckParams` of `(5,)` leaves: d risk_i / d parameter when the
+    parameter moves by the same amount in every model (SI units: per kg, per m, ...);
+    `wrt_models` the same per model, `(5, M)` leaves."""
+
+    risk: jax.Array
+    wrt_plan: Plan
+    wrt_params: TruckParams
+    wrt_models: TruckParams
+
+
+def _setup(scenario, models, x0, z0, planner, solve):
+    if not isinstance(scenario.controller, PathFollower) or scenario.path is None:
+        raise InputError(f"the plan's risk needs a closed-loop scenario (a PathFollower on a "
+                         f"path); {scenario.name!r} has {type(scenario.controller).__name__}")
+    _batch_size(models, "models")
+    nominal = jax.tree.map(lambda a: a[0], models)
+    x0 = scenario.initial_state(nominal) if x0 is None else jnp.asarray(x0)
+    z0 = scenario.controller.init(x0, nominal) if z0 is None else jnp.asarray(z0)
+    return (x0, z0, RobustPlanner() if planner is None else planner,
+            solve_config(solve, "plan_risk", {}))
+
+
+def plan_risk(model: TractorSemitrailer, scenario: Scenario, plan: Plan, models: TruckParams,
+              *, x0=None, z0=None, t0: float = 0.0, planner: RobustPlanner | None = None,
+              solve: SolveConfig | None = None) -> PlanRisk:
+    """The `PlanRisk` of `plan` from state `x0` and controller state `z0` (default the
+    scenario's start) at time `t0` [s], predicted with `models` (a batch, leading axis M;
+    member 0 is taken as the nominal one), with the risk measure and tolerances of `planner`."""
+    x0, z0, planner, solve = _setup(scenario, models, x0, z0, planner, solve)
+    return eqx.filter_jit(planner.risk)(model, scenario, plan, x0, z0, jnp.asarray(t0),
+                                        models, solve, jnp.asarray(scenario.route_end))
+
+
+def risk_gradients(model: TractorSemitrailer, scenario: Scenario, plan: Plan,
+                   models: TruckParams, *, x0=None, z0=None, t0: float = 0.0,
+                   planner: RobustPlanner | None = None,
+                   solve: SolveConfig | None = None) -> RiskGradients:
+    """The risk of `plan` (as `plan_risk`) and its Jacobian, by reverse mode through the
+    ensemble's closed-loop solves (one backward pass per indicator)."""
+    x0, z0, planner, solve = _setup(scenario, models, x0, z0, planner, solve)
+    route_end = jnp.asarray(scenario.route_end)
+    dyn, static = eqx.partition(models, eqx.is_inexact_array)
+
+    def risk(knots, dyn):
+        p = Plan(knots[0], knots[1], spacing=plan.spacing)
+        bank = eqx.combine(dyn, static)
+        return planner.risk(model, scenario, p, x0, z0, jnp.asarray(t0, x0.dtype), bank,
+                            solve, route_end).risk
+
+    knots = jnp.stack([plan.speed, plan.offset])
+    value = eqx.filter_jit(risk)(knots, dyn)
+    d_knots, d_models = eqx.filter_jit(jax.jacrev(risk, argnums=(0, 1)))(knots, dyn)
+    wrt_models = eqx.combine(d_models, static)
+    wrt_params = eqx.combine(jax.tree.map(lambda a: jnp.sum(a, axis=1), d_models), static)
+    return RiskGradients(risk=value, wrt_plan=Plan(d_knots[:, 0], d_knots[:, 1],
+                                                   spacing=plan.spacing),
+                         wrt_params=wrt_params, wrt_models=wrt_models)

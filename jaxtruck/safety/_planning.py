@@ -1,0 +1,395 @@
+"""Robust planning: every decision period the plan (a speed profile and a lateral offset of the
+tractor's reference path, over the prediction horizon) is optimised by gradient through the
+closed-loop predictions of the nominal model and N sampled models.
+
+**The plan** (`Plan`): `K` knots 1 s apart over the horizon (6 over 5 s), linear between
+them, of the target speed v [m/s] and of the reference path's lateral offset d [m] (> 0 left;
+`sim.Planned` drives the path follower with it). The first knot is where the plan in force is
+now (so the target is continuous); the others come from unconstrained numbers theta: the
+speed through accelerations a_k = -decel_max + (accel_max + decel_max) sigmoid(theta_k)
+(so every plan keeps within the bounds), the offset as offset_max tanh(theta_k).
+
+**The fail-safe tail**: each prediction runs `tail` seconds (3 s) past the horizon with the
+plan's last speed braking at `decel_max` (not below `min_speed`) and its last offset held, and
+the risk counts that tail. So a plan is safe only if the truck can still slow down for what
+comes after the horizon: without it the plan is safe over its 5 s and the next decision,
+seeing a tighter curve, may find no plan that slows in time.
+
+**The risk** (`plan_risk`): for each model, each indicator's ratio to its limit (`PLAN_INDICATORS`:
+tractor and semitrailer roll, LTR, and each unit's lane ratio 1 - m / m0, m the distance of the
+unit's outermost outline corner to the lane edge and m0 its value centred) is reduced over the
+horizon to a smooth maximum (log-sum-exp at sharpness `beta`, above the maximum by at most
+log(T) / beta: 0.04 at the defaults), and over the models to the conditional value at risk
+CVaR at level `alpha` (0.9: the mean of the worst 10 % of the models, the boundary model
+weighted by its fraction). A model whose solve fails counts as ratio `failed_ratio` (2, an
+exceedance) without a gradient. Only the road of the manoeuvre counts (as for the rule).
+
+**The objective** (`RobustPlanner.objective`): minus the progress of the nominal model (arc
+length gained over the horizon, over `v_ref` times the horizon), plus a comfort term (mean
+squared acceleration over `accel_ref`^2 and offset rate over `offset_rate_ref`^2, weight
+`comfort`), a small pull of the offset to the lane centre (`centring`), plus the quadratic
+penalty `penalty` sum_i max(0, risk_i - target)^2 over the `indicators` that constrain.
+Adam (Optax) takes `iterations` steps from the previous decision's plan moved on by one
+period; the plan kept is the best one (lowest objective) among the iterates whose risk is at
+most `target` on every constraining indicator (a safe plan), else the one of lowest
+penalised objective (when no plan is safe, the penalty trades the excess against progress
+rather than stopping the truck).
+"""
+
+import math
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optax
+
+from .._core import as_float as _f, is_concrete as _concrete
+from ..model import ParameterError, TractorSemitrailer, TruckParams
+from ..sim import PathFollower, Planned, Resumed, Scenario, SolveConfig, Trajectory, simulate
+from ._indicators import Limits
+
+
+PLAN_INDICATORS = ("roll_t", "roll_s", "ltr", "lane_t", "lane_s")
+"""The planner's indicators, in the order of the last axis of `plan_ratios` and of
+`PlanRisk.risk`: both units' roll, LTR, and the tractor's and the semitrailer's lane ratio."""
+
+
+def plan_ratios(traj: Trajectory, params: TruckParams, limits: Limits,
+                lane_width) -> jax.Array:
+    """`(T, 5)` the ratio of each of `PLAN_INDICATORS` to its limit along one closed-loop
+    trajectory (`simulate(..., outputs=True)`), as `severity` but the lane ratio per unit."""
+    assert traj.outputs is not None and traj.path is not None
+    names = traj.state_names
+    roll = jnp.abs(traj.x[..., [names.index("roll_t"), names.index("roll_s")]]) / limits.roll
+    ltr = jnp.max(jnp.abs(traj.outputs.LTR), axis=-1) / limits.ltr
+    width = jnp.stack([params.tractor.width, params.trailer.width])
+    lane = 1.0 - traj.path.lane_margin / ((lane_width - width) / 2)
+    return jnp.concatenate([roll, ltr[..., None], lane], axis=-1)
+
+
+class Plan(eqx.Module):
+    """A plan over the horizon: `speed` `(K,)` [m/s] and `offset` `(K,)` [m] (> 0 left) at
+    knots `spacing` [s] apart from the decision (see the module docstring)."""
+
+    speed: jax.Array
+    offset: jax.Array
+    spacing: float = eqx.field(static=True, default=1.0)
+
+    def controller(self, follower: PathFollower, t0) -> Planned:
+        """The path follower driven by this plan from time `t0` [s]."""
+        return Planned(follower, self.speed, self.offset, t0, spacing=self.spacing)
+
+
+class PlanRisk(NamedTuple):
+    """The risk of one plan (`plan_risk`): `risk` `(5,)` the CVaR of each of
+    `PLAN_INDICATORS`; `peak` `(M, 5)` each model's smooth peak ratio; `progress` [m] the
+    nominal model's arc length gained over the horizon; `ok` `(M,)` the models that solved."""
+
+    risk: jax.Array
+    peak: jax.Array
+    progress: jax.Array
+    ok: jax.Array
+
+
+def cvar(values, alpha):
+    """The conditional value at risk at level `alpha` of the equally likely `values` `(M,)`:
+    the mean of the worst fraction 1 - alpha of them (the boundary one weighted by its part)."""
+    m = values.shape[0]
+    k = max((1.0 - alpha) * m, 1.0)
+    worst = -jnp.sort(-values)
+    w = jnp.clip(k - jnp.arange(m), 0.0, 1.0)
+    return jnp.sum(w * worst) / k
+
+
+def _smooth_max(r, beta):
+    top = jax.lax.stop_gradient(jnp.max(r, axis=0))
+    return top + jnp.log(jnp.sum(jnp.exp(beta * (r - top)), axis=0)) / beta
+
+
+class RobustPlanner(eqx.Module):
+    """The planner's settings (see the module docstring).
+
+    - `limits`, `indicators` (the constraining ones of `PLAN_INDICATORS`; default rollover and
+      the semitrailer's lane); `plan_offset`: optimise the lateral offset (else speed only);
+    - `interval` [s] (1): decision period, also the knot spacing; `horizon` [s] (5);
+      `tail` [s] (3): the fail-safe tail predicted after the horizon; `dt` [s] (0.1): save
+      step of the predictions;
+    - `target` [-] (0.9): the risk the plan must keep under; `alpha` [-] (0.9): CVaR level;
+      `beta` [-] (80): smooth-maximum sharpness; `failed_ratio` [-] (2);
+    - `decel_max`, `accel_max` [m/s^2] (1.5, 0.5); `min_speed` [m/s] (5);
+      `offset_max` [m] (1.0): the largest offset either way;
+    - `v_ref` [m/s] (the scenario's top speed when None), `accel_ref` [m/s^2] (0.5),
+      `offset_rate_ref` [m/s] (0.5), `comfort` (0.05), `centring` (0.01), `penalty` (1000);
+    - `iterations` (8) Adam steps per decision at `learning_rate` (0.3, in theta);
+    - `rtol`, `atol`: the predictions' solver tolerances.
+    """
+
+    limits: Limits = eqx.field(default_factory=Limits)
+    indicators: tuple[str, ...] = eqx.field(static=True,
+                                            default=("roll_t", "roll_s", "ltr", "lane_s"))
+    plan_offset: bool = eqx.field(static=True, default=True)
+    interval: float = eqx.field(static=True, default=1.0)
+    horizon: float = eqx.field(static=True, default=5.0)
+    tail: float = eqx.field(static=True, default=3.0)
+    dt: float = eqx.field(static=True, default=0.1)
+    target: jax.Array = eqx.field(converter=_f, default=0.9)
+    alpha: float = eqx.field(static=True, default=0.9)
+    beta: float = eqx.field(static=True, default=80.0)
+    failed_ratio: float = eqx.field(static=True, default=2.0)
+    decel_max: jax.Array = eqx.field(converter=_f, default=1.5)
+    accel_max: jax.Array = eqx.field(converter=_f, default=0.5)
+    min_speed: jax.Array = eqx.field(converter=_f, default=5.0)
+    offset_max: jax.Array = eqx.field(converter=_f, default=1.0)
+    v_ref: float | None = eqx.field(static=True, default=None)
+    accel_ref: float = eqx.field(static=True, default=0.5)
+    offset_rate_ref: float = eqx.field(static=True, default=0.5)
+    comfort: float = eqx.field(static=True, default=0.05)
+    centring: float = eqx.field(static=True, default=0.01)
+    penalty: float = eqx.field(static=True, default=1000.0)
+    iterations: int = eqx.field(static=True, default=8)
+    learning_rate: float = eqx.field(static=True, default=0.3)
+    rtol: float = eqx.field(static=True, default=1e-4)
+    atol: float = eqx.field(static=True, default=1e-6)
+
+    def __check_init__(self):
+        unknown = [i for i in self.indicators if i not in PLAN_INDICATORS]
+        if unknown or not self.indicators:
+            raise ParameterError(f"RobustPlanner.indicators must be a non-empty selection of "
+                                 f"{PLAN_INDICATORS}, got {self.indicators}")
+        for name, unit in (("interval", "s"), ("horizon", "s"), ("dt", "s"), ("beta", "-"),
+                           ("accel_ref", "m/s^2"), ("offset_rate_ref", "m/s"),
+                           ("learning_rate", "-")):
+            if not getattr(self, name) > 0:
+                raise ParameterError(f"RobustPlanner.{name} = {getattr(self, name)} [{unit}] "
+                                     f"must be > 0")
+        k = self.horizon / self.interval
+        if abs(round(k) - k) > 1e-9 or round(k) < 1:
+            raise ParameterError(f"RobustPlanner.horizon = {self.horizon} [s] must be a whole "
+                                 f"number (>= 1) of intervals of {self.interval} [s]")
+        if not self.tail >= 0 or abs(round(self.tail / self.dt) * self.dt - self.tail) > 1e-9:
+            raise ParameterError(f"RobustPlanner.tail = {self.tail} [s] must be >= 0 and a "
+                                 f"multiple of dt = {self.dt} [s]")
+        if abs(round(self.interval / self.dt) * self.dt - self.interval) > 1e-9:
+            raise ParameterError(f"RobustPlanner.interval = {self.interval} [s] must be a "
+                                 f"multiple of dt = {self.dt} [s]")
+        if not 0.0 <= self.alpha < 1.0:
+            raise ParameterError(f"RobustPlanner.alpha = {self.alpha} [-] must lie in [0, 1)")
+        if self.iterations < 1:
+            raise ParameterError(f"RobustPlanner.iterations = {self.iterations} must be >= 1")
+        for name, unit in (("target", "-"), ("decel_max", "m/s^2"), ("accel_max", "m/s^2"),
+                           ("min_speed", "m/s"), ("offset_max", "m")):
+            v = getattr(self, name)
+            if _concrete(v) and not float(v) > 0:
+                raise ParameterError(f"RobustPlanner.{name} = {float(v)} [{unit}] must be > 0")
+
+    @property
+    def knots(self) -> int:
+        return round(self.horizon / self.interval) + 1
+
+    def selected(self) -> jax.Array:
+        """`(5,)` 1.0 for the constraining indicators, else 0.0."""
+        return jnp.array([float(i in self.indicators) for i in PLAN_INDICATORS])
+
+    # -- the plan from theta ----------------------------------------------------------------
+    def theta_hold(self, dtype: Any = float) -> jax.Array:
+        """`(2, K - 1)` the theta of a plan that holds speed and offset."""
+        share = self.decel_max / (self.decel_max + self.accel_max)
+        return jnp.stack([jnp.full(self.knots - 1, jnp.log(share / (1 - share))),
+                          jnp.zeros(self.knots - 1)]).astype(dtype)
+
+    def moved_on(self, theta) -> jax.Array:
+        """The warm start of the next decision: `theta` one period on, its new last knot the
+        first of the fail-safe tail (braking at `decel_max`, offset held; holding the speed
+        without a tail). So the plan just kept, tail included, is among the next decision's
+        candidates: a safe plan stays available while the models are right."""
+        brake = -8.0 if self.tail > 0 else theta[0, -1]  # sigmoid(-8) = 3e-4: a = -decel_max
+        return jnp.concatenate([theta[:, 1:], jnp.stack([brake, theta[1, -1]])[:, None]],
+                               axis=1)
+
+    def plan(self, theta, v0, d0, v_max) -> Plan:
+        """The `Plan` of `theta` `(2, K - 1)` from the speed `v0` [m/s] and offset `d0` [m]
+        in force now, the speed at most `v_max` [m/s]."""
+        a = -self.decel_max + (self.accel_max + self.decel_max) * jax.nn.sigmoid(theta[0])
+
+        def up(v, ak):
+            v = jnp.clip(v + ak * self.interval, jnp.minimum(self.min_speed, v0), v_max)
+            return v, v
+
+        _, v = jax.lax.scan(up, v0, a)
+        d = self.offset_max * jnp.tanh(theta[1]) * float(self.plan_offset)
+        return Plan(jnp.concatenate([jnp.reshape(v0, (1,)), v]),
+                    jnp.concatenate([jnp.reshape(d0, (1,)), d]), spacing=self.interval)
+
+    # -- risk and objective -----------------------------------------------------------------
+    def predict(self, model: TractorSemitrailer, scenario: Scenario, plan: Plan, x, z, t0,
+                params: TruckParams, solve: SolveConfig, route_end):
+        """One model's prediction under `plan` from state `x`, controller state `z` at `t0`
+        [s]: (ratios `(T, 5)`, arc length `(T,)` [m], success)."""
+        assert isinstance(scenario.controller, PathFollower) and scenario.path is not None
+        length = self.horizon + self.tail
+        n = round(length / self.dt)
+        ts = t0 + jnp.linspace(0.0, length, n + 1, dtype=x.dtype)
+        ctrl = Resumed(self.with_tail(plan).controller(scenario.controller, t0), z)
+        tr = simulate(model, scenario, params, solve=solve.replace(rtol=self.rtol, atol=self.atol),
+                      x0=x, ts=ts, controller=ctrl, throw=False, validate=False, outputs=True)
+        assert tr.path is not None
+        ratio = plan_ratios(tr, params, self.limits, scenario.path.lane_width)
+        on_route = jnp.cumprod(tr.path.s <= route_end).astype(bool)
+        return jnp.where(on_route[:, None], ratio, 0.0), tr.path.s, tr.success
+
+    def with_tail(self, plan: Plan) -> Plan:
+        """`plan` followed by the fail-safe tail: braking at `decel_max` from its last speed
+        (not below `min_speed`) with its last offset held, for `tail` [s]."""
+        k = math.ceil(self.tail / self.interval - 1e-9)
+        if k == 0:
+            return plan
+        last = plan.speed[-1]
+        brake = jnp.maximum(last - self.decel_max * self.interval * jnp.arange(1, k + 1),
+                            jnp.minimum(self.min_speed, last))
+        return Plan(jnp.concatenate([plan.speed, brake]),
+                    jnp.concatenate([plan.offset, jnp.full(k, plan.offset[-1])]),
+                    spacing=plan.spacing)
+
+    def risk(self, model, scenario, plan, x, z, t0, models: TruckParams,
+             solve: SolveConfig, route_end) -> PlanRisk:
+        """The `PlanRisk` of `plan` over the bank `models` (member 0 the nominal model)."""
+        ratio, s, ok = jax.vmap(self.predict, in_axes=(None, None, None, None, None, None, 0,
+                                                       None, None))(
+            model, scenario, plan, x, z, t0, models, solve, route_end)
+        peak = _smooth_max(jnp.nan_to_num(jnp.moveaxis(ratio, 1, 0), nan=0.0), self.beta)
+        peak = jnp.where(ok[:, None], peak, self.failed_ratio)
+        risk = jax.vmap(lambda r: cvar(r, self.alpha), in_axes=1)(peak)
+        progress = jnp.nan_to_num(s[0, round(self.horizon / self.dt)] - s[0, 0])
+        return PlanRisk(risk=risk, peak=peak, progress=progress, ok=jnp.asarray(ok))
+
+    def objective(self, plan: Plan, pr: PlanRisk, v_ref) -> tuple[jax.Array, jax.Array]:
+        """(objective, the largest excess of a constraining risk over `target`)."""
+        excess = jnp.maximum(pr.risk - self.target, 0.0) * self.selected()
+        acc = jnp.diff(plan.speed) / self.interval / self.accel_ref
+        rate = jnp.diff(plan.offset) / self.interval / self.offset_rate_ref
+        cost = (-pr.progress / (v_ref * self.horizon)
+                + self.comfort * (jnp.mean(acc**2) + jnp.mean(rate**2))
+                + self.centring * jnp.mean((plan.offset / self.offset_max) ** 2)
+                + self.penalty * jnp.sum(excess**2))
+        return cost, jnp.max(excess)
+
+
+def check_period(planner: RobustPlanner, scenario: Scenario) -> None:
+    """The decision period must be a whole number of the scenario's save steps."""
+    m = planner.interval / scenario.dt_save
+    if abs(round(m) - m) > 1e-9:
+        raise ParameterError(f"RobustPlanner.interval = {planner.interval} [s] must be a "
+                             f"multiple of the scenario's dt_save = {scenario.dt_save} [s]")
+
+
+def top_speed(scenario: Scenario) -> float:
+    """The scenario's highest target speed [m/s] (its driver's speed profile)."""
+    assert isinstance(scenario.controller, PathFollower)
+    return float(jnp.max(scenario.controller.speed.v)) if _concrete(
+        scenario.controller.speed.v) else math.nan
+
+
+class Decision(NamedTuple):
+    """The result of one decision: `theta` (to warm-start the next), the `plan` kept, its
+    `risk` (a `PlanRisk`), `risk_start` that of the plan it started from, `objective`,
+    `excess` (its largest risk above target; 0 when the plan is safe), `safe`, and
+    `iterations` run."""
+
+    theta: jax.Array
+    plan: Plan
+    risk: PlanRisk
+    risk_start: PlanRisk
+    objective: jax.Array
+    excess: jax.Array
+    safe: jax.Array
+    iterations: jax.Array
+
+
+class Context(NamedTuple):
+    """What one decision optimises against: the vehicle's state `x`, controller state `z` at
+    time `t0` [s], the plan in force now (`v0` [m/s], `d0` [m]), the model bank `models`
+    (member 0 nominal), the solve, the route's end [m], the top speed `v_max` [m/s] and the
+    progress scale `v_ref` [m/s]."""
+
+    model: TractorSemitrailer
+    scenario: Scenario
+    x: jax.Array
+    z: jax.Array
+    t0: jax.Array
+    v0: jax.Array
+    d0: jax.Array
+    models: TruckParams
+    solve: SolveConfig
+    route_end: jax.Array
+    v_max: jax.Array
+    v_ref: float
+
+
+class Search(NamedTuple):
+    """The state of one decision's search: the next iterate `theta`, Adam's `state`, the best
+    candidate so far (`best`: theta, `PlanRisk`, objective, excess), the starting plan's risk
+    `start`, and the iterations run `n`."""
+
+    theta: jax.Array
+    state: optax.OptState
+    best: tuple
+    start: PlanRisk
+    n: jax.Array
+
+
+def _evaluate(planner: RobustPlanner, ctx: Context, theta):
+    plan = planner.plan(theta, ctx.v0, ctx.d0, ctx.v_max)
+    pr = planner.risk(ctx.model, ctx.scenario, plan, ctx.x, ctx.z, ctx.t0, ctx.models,
+                      ctx.solve, ctx.route_end)
+    cost, excess = planner.objective(plan, pr, ctx.v_ref)
+    return cost, (pr, excess)
+
+
+def _gradient_step(planner, ctx, theta, state):
+    (cost, (pr, excess)), g = jax.value_and_grad(
+        lambda th: _evaluate(planner, ctx, th), has_aux=True)(theta)
+    upd, state = optax.adam(planner.learning_rate).update(jnp.nan_to_num(g), state, theta)
+    return optax.apply_updates(theta, upd), state, (theta, pr, cost, excess)
+
+
+def _better(cand, best):
+    # a safe candidate beats an unsafe one; otherwise the lower (penalised) objective wins
+    c_safe, b_safe = cand[3] <= 0.0, best[3] <= 0.0
+    return jnp.where(c_safe == b_safe, cand[2] < best[2], c_safe)
+
+
+def search_start(planner: RobustPlanner, ctx: Context, theta0) -> Search:
+    """The first iteration from `theta0`: its gradient step, and `theta0` as the first
+    candidate (traceable)."""
+    theta1, state, cand = _gradient_step(planner, ctx, theta0,
+                                         optax.adam(planner.learning_rate).init(theta0))
+    return Search(jnp.asarray(theta1), state, cand, cand[1], jnp.asarray(1))
+
+
+def search_step(planner: RobustPlanner, ctx: Context, search: Search) -> Search:
+    """One more iteration: the current iterate becomes a candidate, Adam steps on."""
+    theta, state, cand = _gradient_step(planner, ctx, search.theta, search.state)
+    best = jax.tree.map(lambda a, b: jnp.where(_better(cand, search.best), a, b), cand,
+                        search.best)
+    return Search(jnp.asarray(theta), state, best, search.start, search.n + 1)
+
+
+def search_result(planner: RobustPlanner, ctx: Context, search: Search) -> Decision:
+    """The `Decision` of a search: the best candidate's plan."""
+    theta, pr, cost, excess = search.best
+    return Decision(theta=theta, plan=planner.plan(theta, ctx.v0, ctx.d0, ctx.v_max), risk=pr,
+                    risk_start=search.start, objective=cost, excess=excess,
+                    safe=excess <= 0.0, iterations=search.n)
+
+
+def decide(planner: RobustPlanner, ctx: Context, theta0, iterations: int | None = None
+           ) -> Decision:
+    """One decision (traceable): `iterations` (default `planner.iterations`, at least 1)
+    gradient evaluations from `theta0`, keeping the best safe candidate (see the module
+    docstring)."""
+    n_iter = max(planner.iterations if iterations is None else iterations, 1)
+    search = search_start(planner, ctx, theta0)
+    search, _ = jax.lax.scan(lambda s, _: (search_step(planner, ctx, s), None), search, None,
+                             length=n_iter - 1)
+    return search_result(planner, ctx, search)

@@ -1,0 +1,250 @@
+"""The robust planner: the planned path follower against the plain one and against the
+geometry of an offset path, the risk measure, its gradients against central differences of
+the same measure (extended), and (slow, each a few minutes of compilation on 2 cores:
+`pytest -m slow tests/test_planning.py`) the planner in the loop, the real-time planner and
+the command line on the overtake."""
+
+import json
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxtruck as jt
+from helpers import assert_fits_layout
+from jaxtruck.model import ParameterError
+from jaxtruck.safety import (
+    PLAN_INDICATORS,
+    Context,
+    OnlinePlanner,
+    Plan,
+    RobustPlanner,
+    cvar,
+    decide,
+    plan_risk,
+    plan_run,
+    risk_gradients,
+)
+from jaxtruck.sim import Planned
+from jaxtruck.uncertainty import PAPER_PARAMETERS, Uniform
+
+
+P = jt.TruckParams.nominal()
+MODEL = jt.TractorSemitrailer()
+IC = jt.increasing_curve()
+V = 12.5  # [m/s] the increasing curve's speed
+
+
+def _bank(n: int, seed: int = 1):
+    """The nominal model and `n` draws at eps 15 % (member 0 nominal)."""
+    models = Uniform.relative(P, PAPER_PARAMETERS, 0.15).sample(jax.random.key(seed), n)
+    return jax.tree.map(lambda a, b: jnp.concatenate([jnp.asarray(a)[None], b]), P, models)
+
+
+@pytest.fixture(scope="module")
+def in_the_curve():
+    """The nominal closed-loop run on the increasing curve, and its state at 12 s (radius
+    about 57 m, the trailer's rear corner near the inner lane edge)."""
+    tr = jt.simulate(MODEL, IC, P, outputs=True)
+    k = int(round(12.0 / IC.dt_save))
+    return tr, tr.x[k], tr.z[k], float(tr.t[k])
+
+
+def test_a_plan_that_holds_is_the_path_follower(in_the_curve):
+    """Speed knots at the profile's (constant) speed and no offset: the planned follower's run
+    is the scenario's own closed loop."""
+    tr, *_ = in_the_curve
+    plan = Plan(jnp.full(6, V), jnp.zeros(6))
+    mine = jt.simulate(MODEL, IC, P, controller=plan.controller(IC.controller, 0.0))
+    np.testing.assert_allclose(mine.x, tr.x, rtol=0, atol=1e-9)
+
+
+def test_an_offset_moves_the_truck_by_that_much_on_a_straight():
+    """On a straight road both units settle onto the path shifted by the offset, d = 0.6 m to
+    the left (independent fact: the goal lies on the shifted line, and on a straight the
+    trailer tracks the tractor)."""
+    path = jt.sim.Path.from_segments([jt.sim.straight(300.0)])
+    follower = jt.sim.PathFollower(path=path, speed=jt.sim.constant_speed(10.0))
+    sc = jt.Scenario(name="straight", duration=18.0, speed=10.0, controller=follower, path=path)
+    ctrl = Planned(follower, jnp.full(6, 10.0), jnp.array([0.0, 0.6, 0.6, 0.6, 0.6, 0.6]), 0.0)
+    tr = jt.simulate(MODEL, sc, P, controller=ctrl, ts=jnp.linspace(0.0, 18.0, 19))
+    px, py, _ = follower.reference_point(tr.x[-1], P)
+    assert abs(float(follower.path.project(px, py)[1]) - 0.6) < 2e-3
+    np.testing.assert_allclose(tr.path.lateral[-1], [0.6, 0.6], atol=2e-3)
+    assert abs(float(tr.x[-1, 0]) - 10.0) < 1e-3
+    v, d = ctrl.at(jnp.array([0.0, 0.5, 1.0, 7.0]))
+    np.testing.assert_allclose(d, [0.0, 0.3, 0.6, 0.6])
+
+
+def test_cvar_is_the_mean_of_the_worst_fraction():
+    v = jnp.array([3.0, 10.0, 1.0, 9.0, 2.0, 8.0, 4.0, 7.0, 5.0, 6.0])
+    assert float(cvar(v, 0.9)) == 10.0
+    assert math.isclose(float(cvar(v, 0.75)), (10 + 9 + 0.5 * 8) / 2.5)
+    assert math.isclose(float(cvar(v, 0.0)), 5.5)
+    assert float(cvar(v[:3], 0.9)) == 10.0  # fewer than 1 / (1 - alpha) values: the worst
+
+
+@pytest.fixture(scope="module")
+def gradients(in_the_curve):
+    """The risk gradients of a plan that slows and swings out, over 4 models, at tight
+    tolerances (so a central difference sees the same solution as the derivative)."""
+    _, x, z, t0 = in_the_curve
+    planner = RobustPlanner(rtol=1e-9, atol=1e-11, beta=20.0, horizon=3.0, tail=1.0)
+    plan = Plan(jnp.array([V, 12.0, 11.5, 11.0]), jnp.array([0.0, -0.2, -0.4, -0.4]))
+    bank = _bank(3)
+    rg = risk_gradients(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0, planner=planner)
+    return planner, plan, bank, (x, z, t0), rg
+
+
+@pytest.mark.extended
+def test_risk_gradients_match_central_differences(gradients):
+    """d CVaR / d speed knot, d CVaR / d offset knot and d CVaR / d (the trailer's CoG height
+    in every model) against central differences of the same risk measure, for the trailer's
+    roll, LTR and the trailer's lane ratio."""
+    planner, plan, bank, (x, z, t0), rg = gradients
+
+    def risk(plan, bank):
+        return np.asarray(plan_risk(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0,
+                                    planner=planner).risk)
+
+    np.testing.assert_allclose(risk(plan, bank), rg.risk, rtol=1e-8)
+    checks = [("speed", 2, 0.01, rg.wrt_plan.speed[:, 2]),
+              ("offset", 2, 0.01, rg.wrt_plan.offset[:, 2])]
+    for field, k, h, g in checks:
+        base = getattr(plan, field)
+        plus = Plan(**{"speed": plan.speed, "offset": plan.offset, field: base.at[k].add(h)})
+        minus = Plan(**{"speed": plan.speed, "offset": plan.offset, field: base.at[k].add(-h)})
+        fd = (risk(plus, bank) - risk(minus, bank)) / (2 * h)
+        for i in (1, 2, 4):  # roll_s, ltr, lane_s
+            np.testing.assert_allclose(g[i], fd[i], rtol=2e-4, atol=1e-6 * abs(fd).max())
+    h = 1e-3  # [m] on every model's trailer CoG height
+    up = eqx.tree_at(lambda b: b.trailer.h, bank, bank.trailer.h + h)
+    down = eqx.tree_at(lambda b: b.trailer.h, bank, bank.trailer.h - h)
+    fd = (risk(plan, up) - risk(plan, down)) / (2 * h)
+    for i in (1, 2):
+        np.testing.assert_allclose(rg.wrt_params.trailer.h[i], fd[i], rtol=2e-4)
+        assert rg.wrt_params.trailer.h[i] > 0  # a higher trailer CoG rolls and loads more
+    np.testing.assert_allclose(np.sum(rg.wrt_models.trailer.h, axis=1), rg.wrt_params.trailer.h)
+    assert rg.wrt_plan.offset.shape == (len(PLAN_INDICATORS), 4)
+
+
+@pytest.mark.extended
+def test_a_failed_model_counts_as_exceeding_and_leaves_the_others(gradients):
+    planner, plan, bank, (x, z, t0), _ = gradients
+    bad = eqx.tree_at(lambda b: b.trailer.m, bank, bank.trailer.m.at[2].set(jnp.nan))
+    good = plan_risk(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0, planner=planner)
+    pr = plan_risk(MODEL, IC, plan, bad, x0=x, z0=z, t0=t0, planner=planner)
+    ok, peak, rest = np.asarray(pr.ok), np.asarray(pr.peak), [0, 1, 3]
+    assert not ok[2] and ok[rest].all()
+    np.testing.assert_array_equal(peak[2], planner.failed_ratio)
+    np.testing.assert_array_equal(peak[rest], np.asarray(good.peak)[rest])
+
+
+def test_settings_are_checked_with_units():
+    for kw, match in (({"horizon": 4.5}, r"horizon = 4.5 \[s\]"),
+                      ({"indicators": ("lane",)}, "indicators"),
+                      ({"offset_max": -1.0}, r"offset_max = -1.0 \[m\]"),
+                      ({"alpha": 1.0}, r"alpha = 1.0 \[-\]")):
+        with pytest.raises(ParameterError, match=match):
+            RobustPlanner(**kw)
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    """Two plants (the nominal one and a heavier, higher trailer) through the first 6 s of
+    the increasing curve (into its start), with 3 models and 3 Adam steps a decision."""
+    plants = jax.tree.map(lambda a: jnp.stack([a, a]), P)
+    plants = eqx.tree_at(lambda p: (p.trailer.m, p.trailer.h), plants,
+                         (plants.trailer.m.at[1].mul(1.15), plants.trailer.h.at[1].mul(1.15)))
+    models = jax.tree.map(lambda a: a[1:], _bank(3))
+    both = plan_run(MODEL, IC, plants, models, nominal=P,
+                    planner=RobustPlanner(iterations=3, horizon=3.0, tail=1.0), duration=6.0)
+    return plants, both
+
+
+@pytest.mark.slow
+def test_the_planner_in_the_loop_keeps_its_plans_in_bounds(short_runs):
+    """Every plan starts where the one in force is (continuity of the target), its speed
+    steps keep within the acceleration bounds, its offset within offset_max; a decision that
+    starts from a safe plan keeps a safe one."""
+    _, run = short_runs
+    pl = RobustPlanner(horizon=3.0, tail=1.0)
+    sp, off = run.speed_plan, run.offset_plan
+    np.testing.assert_allclose(sp[:, 1:, 0], sp[:, :-1, 1], atol=1e-12)
+    np.testing.assert_allclose(off[:, 1:, 0], off[:, :-1, 1], atol=1e-12)
+    acc = np.diff(sp, axis=-1) / pl.interval
+    assert np.all(acc >= -float(pl.decel_max) - 1e-9) and np.all(acc <= float(pl.accel_max) + 1e-9)
+    assert np.all(np.abs(off) <= float(pl.offset_max) + 1e-12)
+    assert run.x.shape == (2, 600, len(run.state_names)) and np.all(run.step_status == 0)
+    sel = np.array([i in pl.indicators for i in PLAN_INDICATORS])
+    worst = lambda r: np.max(np.maximum(r[..., sel] - float(pl.target), 0), -1)  # noqa: E731
+    assert np.all(run.safe == (worst(run.risk) <= 0))
+    assert np.all(run.safe[worst(run.risk_start) <= 0])  # a safe start is never given up
+
+
+@pytest.mark.slow
+def test_online_planner_is_the_compiled_decision_and_degrades_gracefully(in_the_curve):
+    """With time enough, the real-time planner's decision is the compiled `decide`'s (the
+    same iterations, one by one); with no time left it keeps the last plan moved on (its first
+    knot is where the last plan was one period later) and says so."""
+    tr, x, z, t0 = in_the_curve
+    bank = _bank(2)
+    pl = RobustPlanner(iterations=3, horizon=3.0, tail=1.0)
+    online = OnlinePlanner(MODEL, IC, bank, planner=pl, budget=1e9)
+    online.warm_up(x, z)
+    first = online.decide(x, z, t0)
+    assert first.iterations == 3 and not first.out_of_time and first.decision is not None
+    ctx = Context(MODEL, IC, x, z, jnp.asarray(t0), jnp.asarray(V), jnp.asarray(0.0), bank,
+                  jt.SolveConfig(), jnp.asarray(IC.route_end), jnp.asarray(V), V)
+    ref = eqx.filter_jit(decide)(pl, ctx, pl.theta_hold())
+    np.testing.assert_allclose(first.plan.speed, ref.plan.speed, rtol=1e-12)
+    np.testing.assert_allclose(first.plan.offset, ref.plan.offset, rtol=1e-12, atol=1e-12)
+    online.budget = 0.0
+    k = int(round((t0 + 1.0) / IC.dt_save))
+    late = online.decide(tr.x[k], tr.z[k], t0 + 1.0)
+    assert late.decision is None and late.out_of_time and late.iterations == 0
+    assert "kept the last plan" in late.message
+    np.testing.assert_allclose(late.plan.speed[0], first.plan.speed[1])
+    np.testing.assert_allclose(late.plan.offset[:-1], first.plan.offset[1:])
+
+
+@pytest.mark.slow
+def test_plan_cli_on_the_overtake_writes_its_layout_and_summary(tmp_path, capsys):
+    """In process, one plant and one model over the first 4 s of the overtake, the planner
+    with offset and the rule: the table, the npz against its layout, the summary JSON."""
+    from jaxtruck.cli import main
+    from jaxtruck.io import PLAN
+
+    out, summary = tmp_path / "plan.npz", tmp_path / "plan.json"
+    assert main(["plan", "--scenario", "overtake", "--scenario-set", "duration=4",
+                 "--plants", "1", "--samples", "1", "--iterations", "2",
+                 "--methods", "rule,plan-speed-offset", "--out", str(out),
+                 "--summary", str(summary)]) == 0
+    text = capsys.readouterr().out
+    assert "plants with the trailer outside its lane [%]" in text and "targets:" in text
+    assert_fits_layout(PLAN, out)
+    with np.load(out) as f:
+        assert list(f["methods"]) == ["none", "rule", "plan-speed-offset"]
+        assert f["plan_speed_offset_speed_plan"].shape == (1, 5, 6)
+        assert f["table_values"].shape == (len(f["table_names"]), 3)
+    s = json.loads(summary.read_text())
+    assert s["methods"] == ["none", "rule", "plan-speed-offset"] and s["plants"] == 1
+    assert s["machine"]["command"].startswith("jaxtruck plan") and s["planner"]["iterations"] == 2
+    assert set(s["checks"]) == {"no more exceedances than the rule",
+                                "trailer inside its lane on every plant",
+                                "completes no later than the rule"}
+
+
+def test_plan_cli_rejects_bad_input_with_the_unit(capsys):
+    from jaxtruck.cli import main
+
+    assert main(["plan", "--offset-max", "-1"]) == 2
+    assert "[m]" in capsys.readouterr().err
+    assert main(["plan", "--iterations", "0"]) == 2
+    assert "--iterations must be >= 1" in capsys.readouterr().err
+    assert main(["plan", "--methods", "rule,magic"]) == 2
+    assert "magic" in capsys.readouterr().err
+    assert main(["plan", "--scenario", "ramp-steer"]) == 2
