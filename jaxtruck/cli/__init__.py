@@ -1,4 +1,4 @@
-"""The command line: `jaxtruck paper`, `simulate`, `sensitivity`, `predict`, `warn`,
+"""The command line: `jaxtruck paper`, `simulate`, `sensitivity`, `predict`, `warn`, `plan`,
 `make-data`, `fit`, `params`, `scenarios` (and the deprecated `bench`).
 
 Each command is a module with `register(subparsers)` and `run(args) -> int`: it checks its
@@ -26,6 +26,7 @@ from . import (
     _make_data,
     _paper,
     _params,
+    _plan,
     _predict,
     _sensitivity,
     _simulate,
@@ -33,8 +34,9 @@ from . import (
 )
 
 
-COMMANDS = (_paper, _simulate, _sensitivity, _predict, _warn, _make_data, _fit, _bench, _params)
-SHARDED = ("predict", "warn", "paper")  # commands that split their samples over host devices
+COMMANDS = (_paper, _simulate, _sensitivity, _predict, _warn, _plan, _make_data, _fit, _bench,
+            _params)
+SHARDED = ("predict", "warn", "plan", "paper")  # commands that split samples over host devices
 
 DESCRIPTION = (
     "jaxtruck: a differentiable 8-DOF tractor-semitrailer simulator (JAX, Equinox, Diffrax) "
@@ -81,6 +83,7 @@ def main(argv=None) -> int:
     if argv[:1] == ["bench"]:  # every further argument is the suite's (argparse would eat
         return _bench.run(argv[1:])  # its --help); the suite sets its own XLA flags
     args = parser().parse_args(argv)
+    args.argv = argv  # the command line as given, for the files' metadata
     # the paper's runner stops its worker processes itself: give it time
     _interrupt.install(grace=20.0 if args.cmd == "paper" else 1.0, cleanup=args.cmd == "paper")
     shown = warnings.showwarning

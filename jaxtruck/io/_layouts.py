@@ -189,6 +189,59 @@ WARN = Layout(
            "state": ("roll_t", "roll_s", "roll_rate_s", "vx"),
            "indicator": ("roll_t", "roll_s", "ltr", "lane")})
 
+_METHOD = "<method>: none_, rule_, plan_speed_ or plan_speed_offset_ (those compared)"
+_PLANNER = "<planner>: plan_speed_ or plan_speed_offset_ (those compared)"
+PLAN = Layout(
+    "plan", "npz", "The robust planner against the paper's rule on unknown plants "
+    "(`jaxtruck plan --out`)",
+    {"P": "true plants", "k": "uncertain parameters", "K": "decisions", "N": "plan knots",
+     "T": "save times of a planner's run", "I": "indicators", "J": "the planner's indicators",
+     "M": "methods", "R": "table rows", "C": "checks"},
+    (E("methods", ("M",), "", "the methods compared (none, rule, plan-speed, "
+       "plan-speed-offset)", "U"),
+     E("plant_values", ("P", "k"), "parameter units", "the true plants' values of wrt"),
+     E("wrt", ("k",), "", "the uncertain parameters", "U"),
+     E("indicators", ("I",), "", "the indicator names (roll_t, roll_s, ltr, lane)", "U"),
+     E("plan_indicators", ("J",), "", "the planner's (roll_t, roll_s, ltr, lane_t, lane_s)",
+       "U"),
+     E("<method>t_complete", ("P",), "s", "when the run completed the route (NaN: it did "
+       "not; " + _METHOD + ")"),
+     E("<method>peak", ("P", "I"), "-", "largest ratio of each indicator"),
+     E("<method>margin_s", ("P",), "m", "the trailer's worst lane margin (< 0 outside)"),
+     E("<method>margin_t", ("P",), "m", "the tractor's worst lane margin"),
+     E("<method>mean_speed", ("P",), "m/s", "mean speed over the route"),
+     E("<method>min_speed", ("P",), "m/s", "lowest speed"),
+     E("<method>failed", ("P",), "", "the run's solve failed", "b"),
+     E("t", ("T",), "s", "save times of the planners' runs", when="with a planner"),
+     E("t_decision", ("K",), "s", "decision times", when="with a planner"),
+     E("<planner>speed_plan", ("P", "K", "N"), "m/s", "the speed plan kept at each decision "
+       "(" + _PLANNER + ")", when="with a planner"),
+     E("<planner>offset_plan", ("P", "K", "N"), "m", "the lateral offset plan kept",
+       when="with a planner"),
+     E("<planner>risk", ("P", "K", "J"), "-", "its risk (CVaR of each indicator's ratio)",
+       when="with a planner"),
+     E("<planner>risk_start", ("P", "K", "J"), "-", "the risk of the plan it started from",
+       when="with a planner"),
+     E("<planner>safe", ("P", "K"), "", "a safe plan was found", "b", when="with a planner"),
+     E("<planner>vx", ("P", "T"), "m/s", "speed", when="with a planner"),
+     E("<planner>target", ("P", "T"), "m/s", "target speed", when="with a planner"),
+     E("<planner>offset", ("P", "T"), "m", "planned lateral offset", when="with a planner"),
+     E("<planner>s_path", ("P", "T"), "m", "arc length along the path", when="with a planner"),
+     E("<planner>lane_margin_s", ("P", "T"), "m", "the trailer's lane margin",
+       when="with a planner"),
+     E("table_names", ("R",), "", "the comparison's rows", "U"),
+     E("table_values", ("R", "M"), "row unit", "one column per method"),
+     E("check_names", ("C",), "", "the targets", "U"),
+     E("check_passed", ("C",), "", "whether each was met", "b")),
+    dict(_RUN, eps="the distribution's half-width", wrt="the parameters", plants="plants",
+         samples="the supervisors' models", seed="the seed", methods="the methods",
+         planner="the planner's settings", rule="the rule's settings",
+         distribution="the distribution", layout="this layout", table="the comparison",
+         checks="the targets", dtype="float64 or float32", devices="the devices",
+         timings_s="wall times [s]"),
+    vocab={"method": ("none_", "rule_", "plan_speed_", "plan_speed_offset_"),
+           "planner": ("plan_speed_", "plan_speed_offset_")})
+
 FIT_REPORT = Layout(
     "fit-report", "json", "The report of `jaxtruck fit --report`", {"k": "free parameters",
                                                                     "H": "the start and each step"},
@@ -290,7 +343,7 @@ PAPER_REPORT = Layout(
      E("claims", (), "", "per claim: id, where, paper, how, jaxtruck, verdict", "J"),
      E("measured", (), "", "{study: what its claims read}", "J")))
 
-LAYOUTS = (SIMULATE, SENSITIVITY, PREDICT, WARN, FIT_REPORT, RECORDING, PAPER_SENSITIVITY,
+LAYOUTS = (SIMULATE, SENSITIVITY, PREDICT, WARN, PLAN, FIT_REPORT, RECORDING, PAPER_SENSITIVITY,
            PAPER_ESTIMATION, PAPER_LIMITS, PAPER_REPORT)
 """Every layout, in the order of the documentation."""
 

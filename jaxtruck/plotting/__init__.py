@@ -7,6 +7,12 @@ from ._adaptation import (
     plot_adaptation_roll as plot_adaptation_roll,
     plot_adaptation_summary as plot_adaptation_summary,
 )
+from ._planning import (
+    plan_figures as plan_figures,
+    plot_plan_risk as plot_plan_risk,
+    plot_plan_tradeoff as plot_plan_tradeoff,
+    plot_plans as plot_plans,
+)
 from ._runs import (
     plot_closed_loop as plot_closed_loop,
     plot_fit as plot_fit,
