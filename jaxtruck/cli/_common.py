@@ -331,20 +331,6 @@ def run_metadata(args, params, scenario=None, **more) -> dict:
     return {**meta, **more}
 
 
-def machine_metadata(args) -> dict:
-    """Where and when a command ran: its command line, the date (UTC), the platform, the CPU
-    count and the devices."""
-    import os
-    import platform
-    import time
-
-    argv = getattr(args, "argv", sys.argv[1:])
-    return {"command": " ".join(["jaxtruck", *argv]),
-            "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "platform": platform.platform(), "cpu_count": os.cpu_count(),
-            "python": platform.python_version(), **devices_metadata()}
-
-
 def devices_metadata() -> dict:
     import jax
 

@@ -7,10 +7,9 @@ import time
 import jax
 
 from ..io import PLAN, save_json
-from ..model import PAPER_PARAMETERS
 from ..safety import METHODS, Limits, RobustPlanner, SpeedAdaptation, compare
 from ..uncertainty import Uniform
-from . import _common as c
+from . import _common as c, _plants as pl
 
 
 def register(sub):
@@ -23,23 +22,13 @@ def register(sub):
                     "and lane offset over --horizon s against the CVaR of the models' "
                     "predicted roll, LTR and lane ratios); print the comparison and the "
                     "targets. npz layout: " + PLAN.text())
-    c.add_scenario(p, "increasing-curve", closed_loop_only=True)
-    c.add_params(p)
-    c.add_tyres(p)
+    pl.add_unknown_plants(p, "the supervisors' sampled models", 20)
     a = p.add_argument
-    a("--eps", type=float, default=0.15, help="relative half-width of the uniform "
-                                              "distribution (a fraction)")
-    a("--plants", type=int, default=50, help="true plants (unknown to the supervisors)")
-    c.add_sampling(p, "the supervisors' sampled models (default 20)")
-    p.set_defaults(samples=20)
     a("--methods", default=",".join(METHODS), help="comma-separated methods to compare, of "
       + ", ".join(METHODS) + " (none always runs: it sets the route's end)")
     a("--iterations", type=int, default=8, help="Adam steps per decision")
     a("--offset-max", type=float, default=1.0, help="largest lateral offset either way [m]")
-    a("--roll-limit", type=float, default=4.0, help="roll limit [deg]")
-    a("--ltr-limit", type=float, default=0.8, help="load-transfer ratio limit [-]")
-    a("--wrt", default=",".join(PAPER_PARAMETERS), help="comma-separated dotted names of the "
-                                                        "uncertain parameters (the paper's six)")
+    pl.add_limits(p)
     c.add_devices(p, "plants")
     c.add_out(p, "PLAN.npz", "DIR")
     a("--summary", metavar="FILE.json", help="write the settings, the table and the targets")
@@ -99,7 +88,7 @@ def run(args) -> int:
     c.write_outputs(args, arrays, PLAN, meta, lambda: c.figures(
         "plan_figures", arrays, scenario.name, eps=args.eps, plants=args.plants))
     if args.summary:
-        save_json(args.summary, {**meta(), "machine": c.machine_metadata(args)})
+        save_json(args.summary, {**meta(), "machine": pl.machine_metadata(args)})
         print(f"wrote {args.summary}")
     return 0
 

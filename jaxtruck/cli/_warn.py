@@ -7,10 +7,9 @@ import time
 import jax
 
 from ..io import WARN
-from ..model import PAPER_PARAMETERS
 from ..safety import LANE_DEPARTURE, ROLLOVER, Level, Limits, SpeedAdaptation, evaluate
 from ..uncertainty import Uniform
-from . import _common as c
+from . import _common as c, _plants as pl
 
 
 def register(sub):
@@ -22,23 +21,14 @@ def register(sub):
                     "adaptation (a decision every --interval s from closed-loop predictions over "
                     "--horizon s) and print the comparison and the checks. npz layout: "
                     + WARN.text())
-    c.add_scenario(p, "increasing-curve", closed_loop_only=True)
-    c.add_params(p)
-    c.add_tyres(p)
+    pl.add_unknown_plants(p, "the supervisor's sampled models")
+    pl.add_limits(p)
     a = p.add_argument
-    a("--eps", type=float, default=0.15, help="relative half-width of the uniform "
-                                              "distribution (a fraction)")
-    a("--plants", type=int, default=50, help="true plants (unknown to the supervisor)")
-    c.add_sampling(p, "the supervisor's sampled models")
-    a("--roll-limit", type=float, default=4.0, help="roll limit [deg]")
-    a("--ltr-limit", type=float, default=0.8, help="load-transfer ratio limit [-]")
     a("--indicators", default="auto", help="comma-separated indicators that act, of roll_t, "
       "roll_s, ltr, lane (default auto: roll_t,roll_s,ltr on increasing-curve, where the "
       "trailer's low-speed off-tracking leaves the lane at any speed; all four elsewhere)")
     a("--interval", type=float, default=1.0, help="time between decisions [s]")
     a("--horizon", type=float, default=5.0, help="prediction horizon [s]")
-    a("--wrt", default=",".join(PAPER_PARAMETERS), help="comma-separated dotted names of the "
-                                                        "uncertain parameters (the paper's six)")
     c.add_devices(p, "plants")
     c.add_out(p, "WARN.npz", "DIR")
     c.add_solver(p, 1e-6, 1e-8)

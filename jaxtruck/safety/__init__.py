@@ -45,15 +45,17 @@ from ._plan_risk import (
     risk_gradients as risk_gradients,
 )
 from ._plan_run import PlannedRun as PlannedRun, lane_margins as lane_margins, plan_run as plan_run
-from ._planning import (
-    PLAN_INDICATORS as PLAN_INDICATORS,
+from ._plan_search import (
     Context as Context,
     Decision as Decision,
+    Search as Search,
+    decide as decide,
+)
+from ._planning import (
+    PLAN_INDICATORS as PLAN_INDICATORS,
     Plan as Plan,
     PlanRisk as PlanRisk,
     RobustPlanner as RobustPlanner,
-    Search as Search,
     cvar as cvar,
-    decide as decide,
     plan_ratios as plan_ratios,
 )

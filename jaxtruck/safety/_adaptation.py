@@ -196,12 +196,17 @@ class AdaptedRun(eqx.Module):
 
     def select(self, plants) -> "AdaptedRun":
         """The run of the plants `plants` (indices or a slice) only."""
-        shared = ("t", "t_decision", "t_prediction")
-        per_plant = [f.name for f in dataclasses.fields(self)
-                     if f.name not in shared and not f.metadata.get("static", False)]
-        return eqx.tree_at(lambda r: [getattr(r, n) for n in per_plant], self,
-                           [jax.tree.map(lambda a: np.asarray(a)[plants], getattr(self, n))
-                            for n in per_plant])
+        return select_plants(self, plants, ("t", "t_decision", "t_prediction"))
+
+
+def select_plants(run, plants, shared):
+    """`run` (a module of arrays with a leading plant axis, but the fields `shared`) with the
+    plants `plants` (indices or a slice) only."""
+    per_plant = [f.name for f in dataclasses.fields(run)
+                 if f.name not in shared and not f.metadata.get("static", False)]
+    return eqx.tree_at(lambda r: [getattr(r, n) for n in per_plant], run,
+                       [jax.tree.map(lambda a: np.asarray(a)[plants], getattr(run, n))
+                        for n in per_plant])
 
 
 def _finite(a):

@@ -267,6 +267,15 @@ def _lifted(model, x, u, params):
     return jnp.any(lift, axis=(-2, -1))
 
 
+def draws(distribution: AbstractDistribution, plants: int, samples: int, seed: int):
+    """(the plants' parameter values `(plants, k)`, their `TruckParams`, the supervisor's
+    `samples` models): separate draws of `distribution` from `seed`, the plants first."""
+    key_plants, key_models = jax.random.split(jax.random.key(seed))
+    values = distribution.sample_values(key_plants, plants)
+    return (values, jax.vmap(distribution.params_of)(values),
+            distribution.sample(key_models, samples))
+
+
 def evaluate(model: TractorSemitrailer, scenario: Scenario,
              distribution: AbstractDistribution, *, plants: int = 50, samples: int = 100,
              seed: int = 0, adaptation: SpeedAdaptation | None = None,
@@ -284,10 +293,7 @@ def evaluate(model: TractorSemitrailer, scenario: Scenario,
         if v < 1:
             raise InputError(f"evaluate: {name} must be >= 1, got {v}")
     adaptation = SpeedAdaptation() if adaptation is None else adaptation
-    key_plants, key_models = jax.random.split(jax.random.key(seed))
-    values = distribution.sample_values(key_plants, plants)
-    true = jax.vmap(distribution.params_of)(values)
-    models = distribution.sample(key_models, samples)
+    values, true, models = draws(distribution, plants, samples, seed)
     nominal = distribution.params
     if log is not None:
         log(f"{plants} plants without adaptation")

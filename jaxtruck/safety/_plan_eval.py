@@ -9,7 +9,6 @@ import math
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
-import jax
 import numpy as np
 
 from .._errors import InputError
@@ -18,7 +17,7 @@ from ..sim import Scenario, SolveConfig
 from ..sim._config import solve_config
 from ..uncertainty import AbstractDistribution, rollout
 from ._adaptation import SpeedAdaptation, adapt
-from ._evaluation import Outcome, outcome
+from ._evaluation import Outcome, draws, outcome
 from ._indicators import INDICATORS, ROLLOVER, severity
 from ._plan_run import PlannedRun, lane_margins, plan_run
 from ._planning import PLAN_INDICATORS, RobustPlanner
@@ -158,10 +157,7 @@ def compare(model: TractorSemitrailer, scenario: Scenario, distribution: Abstrac
     methods = tuple(m for m in METHODS if m in methods or m == "none")
     planner = RobustPlanner() if planner is None else planner
     adaptation = SpeedAdaptation() if adaptation is None else adaptation
-    key_plants, key_models = jax.random.split(jax.random.key(seed))
-    values = distribution.sample_values(key_plants, plants)
-    true = jax.vmap(distribution.params_of)(values)
-    models = distribution.sample(key_models, samples)
+    values, true, models = draws(distribution, plants, samples, seed)
     nominal = distribution.params
     names = model.state_names(nominal)
     say = log if log is not None else (lambda _: None)

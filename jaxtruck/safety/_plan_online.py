@@ -14,16 +14,8 @@ from ..model import ParameterError, TractorSemitrailer, TruckParams
 from ..sim import PathFollower, Scenario, SolveConfig
 from ..sim._config import solve_config
 from ._adaptation import _batch_size
-from ._planning import (
-    Context,
-    Decision,
-    Plan,
-    RobustPlanner,
-    search_result,
-    search_start,
-    search_step,
-    top_speed,
-)
+from ._plan_search import Context, Decision, search_result, search_start, search_step
+from ._planning import Plan, RobustPlanner, top_speed
 
 
 class OnlineDecision(NamedTuple):
@@ -83,55 +75,58 @@ class OnlinePlanner:
                        jnp.asarray(self.v_max, dtype), self.v_ref)
 
     def _now(self, x):
-        """(theta, v0, d0): the warm start and the plan in force now."""
+        """(theta, fallback theta, v0, d0): the warm start, the fallback and the plan in
+        force now."""
         if self._last is None:
             follower = self.scenario.controller
             assert isinstance(follower, PathFollower)
             nominal = jax.tree.map(lambda a: a[0], self.models)
             v0 = jnp.minimum(follower.target_speed(jnp.asarray(x), nominal), self.v_max)
-            return self.planner.theta_hold(jnp.asarray(x).dtype), v0, 0.0
-        return (self.planner.moved_on(self._theta), self._last.speed[1],
+            hold = self.planner.theta_hold(jnp.asarray(x).dtype)
+            return hold, hold, v0, 0.0
+        return (self.planner.moved_on(self._theta),
+                self.planner.moved_on(self._theta, brake=1.0), self._last.speed[1],
                 self._last.offset[1])
 
     def warm_up(self, x, z) -> float:
         """Compile the iterations for states like `x`, `z`; returns the seconds it took."""
         t = time.perf_counter()
-        theta, v0, d0 = self._now(x)
+        theta, fallback, v0, d0 = self._now(x)
         ctx = self._context(x, z, 0.0, v0, d0)
         jax.block_until_ready(self._result(self.planner, ctx, self._step(
-            self.planner, ctx, self._start(self.planner, ctx, theta))).theta)
+            self.planner, ctx, self._start(self.planner, ctx, theta, fallback))).theta)
         return time.perf_counter() - t
 
     def decide(self, x, z, t0) -> OnlineDecision:
         """The plan to drive from state `x`, controller state `z` at time `t0` [s]."""
         t_begin = time.perf_counter()
-        theta, v0, d0 = self._now(x)
+        theta, fallback, v0, d0 = self._now(x)
         ctx = self._context(x, z, t0, v0, d0)
         left = lambda: self.budget - (time.perf_counter() - t_begin)  # noqa: E731
         wanted = self.planner.iterations
         if self.iteration_seconds > left() and self._last is not None:
-            plan = self.planner.plan(theta, ctx.v0, ctx.d0, ctx.v_max)
-            self._theta, self._last = theta, plan
+            plan = self.planner.plan(fallback, ctx.v0, ctx.d0, ctx.v_max)
+            self._theta, self._last = fallback, plan
             return OnlineDecision(plan, None, 0, True, time.perf_counter() - t_begin,
                                   f"out of time: no iteration fits in {self.budget:g} s "
                                   f"(one takes {self.iteration_seconds:.3g} s); kept the "
-                                  f"last plan, moved on")
-        search = self._run(self._start, ctx, theta)
+                                  f"last plan, moved on, with its fail-safe braking")
+        search = self._run(self._start, ctx, theta, fallback)
         while int(search.n) < wanted and self.iteration_seconds <= left():
             search = self._run(self._step, ctx, search)
         dec = self._result(self.planner, ctx, search)
         self._theta, self._last = dec.theta, dec.plan
         n = int(search.n)
         short = n < wanted
-        safe = "a safe plan" if bool(dec.safe) else "no safe plan (kept the least unsafe)"
+        safe = "a safe plan" if bool(dec.safe) else "no safe plan (kept the lowest penalised objective)"
         msg = (f"{n} of {wanted} iterations in {time.perf_counter() - t_begin:.3g} s"
                + (f" (out of time: the budget is {self.budget:g} s)" if short else "")
                + f"; {safe}")
         return OnlineDecision(dec.plan, dec, n, short, time.perf_counter() - t_begin, msg)
 
-    def _run(self, f, ctx, arg):
+    def _run(self, f, ctx, *args):
         t = time.perf_counter()
-        out = f(self.planner, ctx, arg)
+        out = f(self.planner, ctx, *args)
         jax.block_until_ready(out.theta)
         self.iteration_seconds = time.perf_counter() - t
         return out

@@ -3,7 +3,6 @@ driven by the plan that the planner re-optimises every decision period against i
 one `jax.lax.scan` over the decisions, vmapped over the plants and split over the devices, as
 `adapt` runs the paper's rule."""
 
-import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -17,9 +16,10 @@ from ..model import ParameterError, TractorSemitrailer, TruckParams
 from ..sim import PathFollower, Resumed, Scenario, SolveConfig, path_outputs, simulate
 from ..sim._config import solve_config
 from ..uncertainty._rollout import device_mesh, put_sharded, status_code, to_host
-from ._adaptation import _batch_size
+from ._adaptation import _batch_size, select_plants
 from ._indicators import severity
-from ._planning import Context, RobustPlanner, check_period, decide, top_speed
+from ._plan_search import Context, decide
+from ._planning import RobustPlanner, check_period, top_speed
 
 
 class PlannedRun(eqx.Module):
@@ -64,11 +64,7 @@ class PlannedRun(eqx.Module):
 
     def select(self, plants) -> "PlannedRun":
         """The run of the plants `plants` (indices or a slice) only."""
-        shared = ("t", "t_decision")
-        per_plant = [f.name for f in dataclasses.fields(self)
-                     if f.name not in shared and not f.metadata.get("static", False)]
-        return eqx.tree_at(lambda r: [getattr(r, n) for n in per_plant], self,
-                           [np.asarray(getattr(self, n))[plants] for n in per_plant])
+        return select_plants(self, plants, ("t", "t_decision"))
 
 
 def _plant(model, scenario, planner, nominal, models, p_true, route_end, v_max, v_ref,
@@ -84,8 +80,13 @@ def _plant(model, scenario, planner, nominal, models, p_true, route_end, v_max, 
     def step(carry, k):
         x, z, theta, v0, d0 = carry
         t0 = k.astype(dtype) * planner.interval
-        dec = decide(planner, Context(model, scenario, x, z, t0, v0, d0, models, solve,
-                                      route_end, v_max, v_ref), theta)
+        ctx = Context(model, scenario, x, z, t0, v0, d0, models, solve, route_end, v_max,
+                      v_ref)
+        # the first decision starts from a plan that holds; later ones from the last
+        first = k == 0
+        start = jnp.where(first, theta, planner.moved_on(theta))
+        fallback = jnp.where(first, theta, planner.moved_on(theta, brake=1.0))
+        dec = decide(planner, ctx, start, fallback=fallback)
         planned = dec.plan.controller(follower, t0)
         tr = simulate(model, scenario, p_true, solve=solve, x0=x, ts=t0 + t_step,
                       controller=Resumed(planned, z), throw=False, validate=False, outputs=True)
@@ -98,8 +99,7 @@ def _plant(model, scenario, planner, nominal, models, p_true, route_end, v_max, 
                    speed_plan=dec.plan.speed, offset_plan=dec.plan.offset,
                    risk=dec.risk.risk, risk_start=dec.risk_start.risk, safe=dec.safe,
                    excess=dec.excess, step_status=status_code(tr).astype(jnp.int32))
-        theta = planner.moved_on(dec.theta)
-        return (tr.x[-1], tr.z[-1], theta, dec.plan.speed[1], dec.plan.offset[1]), rec
+        return (tr.x[-1], tr.z[-1], dec.theta, dec.plan.speed[1], dec.plan.offset[1]), rec
 
     z0 = follower.init(x0, p_true)
     v0 = jnp.minimum(follower.target_speed(x0, nominal), v_max).astype(dtype)

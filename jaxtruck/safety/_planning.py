@@ -30,10 +30,12 @@ squared acceleration over `accel_ref`^2 and offset rate over `offset_rate_ref`^2
 `comfort`), a small pull of the offset to the lane centre (`centring`), plus the quadratic
 penalty `penalty` sum_i max(0, risk_i - target)^2 over the `indicators` that constrain.
 Adam (Optax) takes `iterations` steps from the previous decision's plan moved on by one
-period; the plan kept is the best one (lowest objective) among the iterates whose risk is at
-most `target` on every constraining indicator (a safe plan), else the one of lowest
-penalised objective (when no plan is safe, the penalty trades the excess against progress
-rather than stopping the truck).
+period (`RobustPlanner.moved_on`). The candidates are the iterates and the fallback: the
+previous plan followed by the first second of its fail-safe tail, safe if that plan was and
+the models are right. The plan kept is the best one (lowest objective) among the candidates
+whose risk is at most `target` on every constraining indicator (a safe plan), else the one
+of lowest penalised objective (when no plan is safe, the penalty trades the excess against
+progress rather than stopping the truck).
 """
 
 import math
@@ -42,7 +44,6 @@ from typing import Any, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import optax
 
 from .._core import as_float as _f, is_concrete as _concrete
 from ..model import ParameterError, TractorSemitrailer, TruckParams
@@ -198,13 +199,17 @@ class RobustPlanner(eqx.Module):
         return jnp.stack([jnp.full(self.knots - 1, jnp.log(share / (1 - share))),
                           jnp.zeros(self.knots - 1)]).astype(dtype)
 
-    def moved_on(self, theta) -> jax.Array:
-        """The warm start of the next decision: `theta` one period on, its new last knot the
-        first of the fail-safe tail (braking at `decel_max`, offset held; holding the speed
-        without a tail). So the plan just kept, tail included, is among the next decision's
-        candidates: a safe plan stays available while the models are right."""
-        brake = -8.0 if self.tail > 0 else theta[0, -1]  # sigmoid(-8) = 3e-4: a = -decel_max
-        return jnp.concatenate([theta[:, 1:], jnp.stack([brake, theta[1, -1]])[:, None]],
+    def moved_on(self, theta, brake: float = 0.9) -> jax.Array:
+        """`theta` one period on, its new last knot braking at `brake` times `decel_max`
+        (holding the speed without a tail), its offset held. With `brake` = 1 (to round-off)
+        it is the plan just kept followed by the first second of its fail-safe tail: the
+        fallback candidate, safe if that plan was and the models are right. The search
+        starts from `brake` = 0.9, where the sigmoid is not saturated (from the tail's full
+        braking a few Adam steps cannot bring that knot back)."""
+        share = (1.0 - brake) * self.decel_max / (self.decel_max + self.accel_max)
+        share = jnp.maximum(share, 1e-6)
+        last = jnp.log(share / (1 - share)) if self.tail > 0 else theta[0, -1]
+        return jnp.concatenate([theta[:, 1:], jnp.stack([last, theta[1, -1]])[:, None]],
                                axis=1)
 
     def plan(self, theta, v0, d0, v_max) -> Plan:
@@ -288,108 +293,3 @@ def top_speed(scenario: Scenario) -> float:
     assert isinstance(scenario.controller, PathFollower)
     return float(jnp.max(scenario.controller.speed.v)) if _concrete(
         scenario.controller.speed.v) else math.nan
-
-
-class Decision(NamedTuple):
-    """The result of one decision: `theta` (to warm-start the next), the `plan` kept, its
-    `risk` (a `PlanRisk`), `risk_start` that of the plan it started from, `objective`,
-    `excess` (its largest risk above target; 0 when the plan is safe), `safe`, and
-    `iterations` run."""
-
-    theta: jax.Array
-    plan: Plan
-    risk: PlanRisk
-    risk_start: PlanRisk
-    objective: jax.Array
-    excess: jax.Array
-    safe: jax.Array
-    iterations: jax.Array
-
-
-class Context(NamedTuple):
-    """What one decision optimises against: the vehicle's state `x`, controller state `z` at
-    time `t0` [s], the plan in force now (`v0` [m/s], `d0` [m]), the model bank `models`
-    (member 0 nominal), the solve, the route's end [m], the top speed `v_max` [m/s] and the
-    progress scale `v_ref` [m/s]."""
-
-    model: TractorSemitrailer
-    scenario: Scenario
-    x: jax.Array
-    z: jax.Array
-    t0: jax.Array
-    v0: jax.Array
-    d0: jax.Array
-    models: TruckParams
-    solve: SolveConfig
-    route_end: jax.Array
-    v_max: jax.Array
-    v_ref: float
-
-
-class Search(NamedTuple):
-    """The state of one decision's search: the next iterate `theta`, Adam's `state`, the best
-    candidate so far (`best`: theta, `PlanRisk`, objective, excess), the starting plan's risk
-    `start`, and the iterations run `n`."""
-
-    theta: jax.Array
-    state: optax.OptState
-    best: tuple
-    start: PlanRisk
-    n: jax.Array
-
-
-def _evaluate(planner: RobustPlanner, ctx: Context, theta):
-    plan = planner.plan(theta, ctx.v0, ctx.d0, ctx.v_max)
-    pr = planner.risk(ctx.model, ctx.scenario, plan, ctx.x, ctx.z, ctx.t0, ctx.models,
-                      ctx.solve, ctx.route_end)
-    cost, excess = planner.objective(plan, pr, ctx.v_ref)
-    return cost, (pr, excess)
-
-
-def _gradient_step(planner, ctx, theta, state):
-    (cost, (pr, excess)), g = jax.value_and_grad(
-        lambda th: _evaluate(planner, ctx, th), has_aux=True)(theta)
-    upd, state = optax.adam(planner.learning_rate).update(jnp.nan_to_num(g), state, theta)
-    return optax.apply_updates(theta, upd), state, (theta, pr, cost, excess)
-
-
-def _better(cand, best):
-    # a safe candidate beats an unsafe one; otherwise the lower (penalised) objective wins
-    c_safe, b_safe = cand[3] <= 0.0, best[3] <= 0.0
-    return jnp.where(c_safe == b_safe, cand[2] < best[2], c_safe)
-
-
-def search_start(planner: RobustPlanner, ctx: Context, theta0) -> Search:
-    """The first iteration from `theta0`: its gradient step, and `theta0` as the first
-    candidate (traceable)."""
-    theta1, state, cand = _gradient_step(planner, ctx, theta0,
-                                         optax.adam(planner.learning_rate).init(theta0))
-    return Search(jnp.asarray(theta1), state, cand, cand[1], jnp.asarray(1))
-
-
-def search_step(planner: RobustPlanner, ctx: Context, search: Search) -> Search:
-    """One more iteration: the current iterate becomes a candidate, Adam steps on."""
-    theta, state, cand = _gradient_step(planner, ctx, search.theta, search.state)
-    best = jax.tree.map(lambda a, b: jnp.where(_better(cand, search.best), a, b), cand,
-                        search.best)
-    return Search(jnp.asarray(theta), state, best, search.start, search.n + 1)
-
-
-def search_result(planner: RobustPlanner, ctx: Context, search: Search) -> Decision:
-    """The `Decision` of a search: the best candidate's plan."""
-    theta, pr, cost, excess = search.best
-    return Decision(theta=theta, plan=planner.plan(theta, ctx.v0, ctx.d0, ctx.v_max), risk=pr,
-                    risk_start=search.start, objective=cost, excess=excess,
-                    safe=excess <= 0.0, iterations=search.n)
-
-
-def decide(planner: RobustPlanner, ctx: Context, theta0, iterations: int | None = None
-           ) -> Decision:
-    """One decision (traceable): `iterations` (default `planner.iterations`, at least 1)
-    gradient evaluations from `theta0`, keeping the best safe candidate (see the module
-    docstring)."""
-    n_iter = max(planner.iterations if iterations is None else iterations, 1)
-    search = search_start(planner, ctx, theta0)
-    search, _ = jax.lax.scan(lambda s, _: (search_step(planner, ctx, s), None), search, None,
-                             length=n_iter - 1)
-    return search_result(planner, ctx, search)
