@@ -104,6 +104,7 @@ nav:
       - Sensitivities: guide/sensitivities.md
       - Uncertainty: guide/uncertainty.md
       - Warning and speed adaptation: guide/safety.md
+      - Robust planning: guide/planning.md
       - Parameter estimation: guide/estimation.md
       - The hybrid model: guide/hybrid.md
       - Scaling out: guide/scaling.md
@@ -129,6 +130,7 @@ nav:
       - examples/04_parameter_estimation.ipynb
       - examples/05_warning_and_speed_adaptation.ipynb
       - examples/06_learning_pipeline.ipynb
+      - examples/07_robust_planning.ipynb
   - Design notes: design-notes.md
   - Development: development.md
   - Changelog: changelog.md

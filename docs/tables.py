@@ -3,7 +3,10 @@
 - `docs/data/bench-suite.json`: written by `python benchmarks/run.py --out FILE`;
 - `docs/data/paper-report.json`: the `report.json` of a full-size `jaxtruck paper` run;
 - `docs/data/paper-report-quick-linear.json`, `paper-report-quick-mf.json`: the `report.json`
-  of `jaxtruck paper --quick` with the linear tyre and with `--tyres mf`.
+  of `jaxtruck paper --quick` with the linear tyre and with `--tyres mf`;
+- `docs/data/plan-ic.json`: written by `jaxtruck plan --summary FILE` (the planner against the
+  rule on the increasing curve);
+- `docs/data/bench-planning.json`: written by `python benchmarks/bench_planning.py --out FILE`.
 
 Each table says which file and which command its numbers come from. The site's build hook
 (`docs/hooks.py`) puts a table where a page has the line `<!-- generated: NAME -->`;
@@ -23,6 +26,8 @@ BENCH = DATA / "bench-suite.json"
 PAPER = DATA / "paper-report.json"
 PAPER_QUICK_LINEAR = DATA / "paper-report-quick-linear.json"
 PAPER_QUICK_MF = DATA / "paper-report-quick-mf.json"
+PLAN_IC = DATA / "plan-ic.json"
+BENCH_PLANNING = DATA / "bench-planning.json"
 
 
 @cache
@@ -116,6 +121,70 @@ def paper_claims_by_tyre() -> str:
                               lin["meta"].get("date")),
                       _source(PAPER_QUICK_MF, mf["meta"].get("command", "jaxtruck paper"),
                               mf["meta"].get("date"))])
+
+
+# ------------------------------------------------------------------ robust planning
+_METHOD_NAMES = {"none": "(i) no adaptation", "rule": "(ii) the rule",
+                 "plan-speed": "(iii) planner, speed", "plan-speed-offset":
+                 "(iv) planner, speed and offset"}
+
+
+_PLAN_ROWS = ("plants (all runs solved)", "plants exceeding the roll limit [%]",
+              "plants exceeding the LTR limit [%]",
+              "plants with the trailer outside its lane [%]",
+              "plants with the tractor outside its lane [%]",
+              "trailer's worst lane margin, min [m]", "trailer's worst lane margin, mean [m]",
+              "peak trailer roll, max [deg]", "peak |LTR| / limit, max [-]",
+              "plants that completed the route [%]", "time to complete, mean [s]",
+              "time to complete, max [s]", "mean speed, mean [km/h]",
+              "lowest speed, mean [km/h]")  # the order of `PlanningComparison.table`
+
+
+def _without_paths(command: str) -> str:
+    """A command line without the values of its output flags (where the files went)."""
+    words, out = command.split(), []
+    for w in words:
+        if out and out[-1] in ("--out", "--summary", "--plot"):
+            out.pop()
+            continue
+        out.append(w)
+    return " ".join(out)
+
+
+def plan_comparison() -> str:
+    """The four methods on the same unknown plants, one column each, and the targets."""
+    d = _load(PLAN_IC)
+    methods = d["methods"]
+    order = sorted(d["table"], key=lambda n: _PLAN_ROWS.index(n) if n in _PLAN_ROWS else 99)
+    rows = [[name.replace("|", "\\|")] + [_g(d["table"][name][m], 3) for m in methods]
+            for name in order]
+    targets = "; ".join(f"{k}: **{'met' if v else 'not met'}**" for k, v in d["checks"].items())
+    meta = d["machine"]
+    head = (f"{d['plants']} plants and {d['samples']} models from U(mu -+ "
+            f"{100 * d['eps']:g} % mu) over the paper's six parameters, seed {d['seed']}, "
+            f"{d['scenario']}; planner: {d['planner']['iterations']} Adam steps a decision, "
+            f"horizon {d['planner']['horizon']:g} s, tail {d['planner']['tail']:g} s, "
+            f"offset at most {d['planner']['offset_max']:g} m; "
+            f"{_g(d['timings_s']['comparison'], 3)} s on {meta['cpu_count']} CPU cores.")
+    return "\n".join([head, "", _table([""] + [_METHOD_NAMES[m] for m in methods], rows), "",
+                      f"Targets for (iv): {targets}.", "",
+                      _source(PLAN_IC, _without_paths(meta["command"]), meta["date"])])
+
+
+def plan_realtime() -> str:
+    """One decision's compute time against the 1 s period, per number of models."""
+    d = _load(BENCH_PLANNING)
+    rows = [[str(c["models"]), _g(c["compile_s"], 3), _ms(c["forward_risk_median_s"]),
+             _ms(c["iteration_median_s"]), _g(c["gradient_over_forward"], 3),
+             _ms(c["decision_median_s"]), _g(c["realtime_ratio"], 3), str(c["iterations_in_1s"])]
+            for c in d["cases"].values()]
+    head = ["models (N + nominal)", "compile [s]", "risk, forward [ms]", "one iteration [ms]",
+            "iteration / forward", f"decision ({d['settings']['iterations']} iterations) [ms]",
+            "decision / 1 s", "iterations in 1 s"]
+    m = d["machine"]
+    return "\n".join([_table(head, rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['devices']} device(s), "
+                      f"{m['dtype']}.*", _source(BENCH_PLANNING, m["command"], m["date"])])
 
 
 # ------------------------------------------------------------------ the benchmark suite
@@ -288,6 +357,8 @@ TABLES: dict[str, Callable[[], str]] = {
     "paper-run": paper_run,
     "paper-claims": paper_claims,
     "paper-claims-by-tyre": paper_claims_by_tyre,
+    "plan-comparison": plan_comparison,
+    "plan-realtime": plan_realtime,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
     "bench-single-matched": bench_single_matched,

@@ -87,6 +87,23 @@ def test_the_tyre_comparison_sets_two_quick_runs_side_by_side():
         assert f"`{claim['id']}`" in text
 
 
+def test_the_planning_tables_come_from_the_command_and_the_benchmark():
+    """The comparison is a `jaxtruck plan --summary` of at least 10 plants with all four
+    methods, shown row by row with its targets; the real-time table is bench_planning.py's
+    for N = 20, 50 and 100."""
+    d = tables._load(tables.PLAN_IC)
+    assert d["machine"]["command"].startswith("jaxtruck plan") and d["plants"] >= 10
+    assert d["methods"] == ["none", "rule", "plan-speed", "plan-speed-offset"]
+    text = tables.make("plan-comparison")
+    for row in d["table"]:
+        assert row.replace("|", "\\|") in text
+    assert all(k in text for k in d["checks"])
+    b = tables._load(tables.BENCH_PLANNING)
+    assert b["machine"]["command"].startswith("python benchmarks/bench_planning.py")
+    assert sorted(c["models"] for c in b["cases"].values()) == [21, 51, 101]
+    assert "written by `python benchmarks/bench_planning.py" in tables.make("plan-realtime")
+
+
 def test_bench_tables_say_where_they_came_from():
     machine = tables._load(tables.BENCH)["machine"]
     assert machine["command"].startswith("python benchmarks/run.py")
@@ -212,8 +229,10 @@ def test_every_python_block_of_the_docs_parses_or_says_why_not():
 
 
 # pages whose examples run minutes on 2 cores (measured: paper 489 s, estimation 183 s,
-# uncertainty 164 s, safety 115 s): in the slow suite; the others (about 5 min) in extended
-SLOW_PAGES = {"guide/paper", "guide/estimation", "guide/uncertainty", "guide/safety"}
+# uncertainty 164 s, safety 115 s; planning compiles the reverse-mode ensemble): in the
+# slow suite; the others (about 5 min) in extended
+SLOW_PAGES = {"guide/paper", "guide/estimation", "guide/uncertainty", "guide/safety",
+              "guide/planning"}
 
 
 def _page_id(page: Path) -> str:
