@@ -118,7 +118,8 @@ class OnlinePlanner:
         self._theta, self._last = dec.theta, dec.plan
         n = int(search.n)
         short = n < wanted
-        safe = "a safe plan" if bool(dec.safe) else "no safe plan (kept the lowest penalised objective)"
+        safe = ("a safe plan" if bool(dec.safe)
+                else "no safe plan (kept the lowest penalised objective)")
         msg = (f"{n} of {wanted} iterations in {time.perf_counter() - t_begin:.3g} s"
                + (f" (out of time: the budget is {self.budget:g} s)" if short else "")
                + f"; {safe}")
