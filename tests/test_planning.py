@@ -4,6 +4,7 @@ the same measure (extended), and (slow, each a few minutes of compilation on 2 c
 `pytest -m slow tests/test_planning.py`) the planner in the loop, the real-time planner and
 the command line on the overtake."""
 
+import dataclasses
 import json
 import math
 
@@ -132,6 +133,26 @@ def test_risk_gradients_match_central_differences(gradients):
 
 
 @pytest.mark.extended
+def test_indicators_left_out_of_the_tail_are_as_without_a_tail(gradients):
+    """A tail that counts no indicator gives the risk of no tail (the same horizon, to the
+    solver's tolerance); the planner's own tail raises the indicators it counts and leaves
+    the others."""
+    planner, plan, bank, (x, z, t0), rg = gradients
+
+    def risk(**kw):
+        pl = dataclasses.replace(planner, **kw)
+        return np.asarray(plan_risk(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0, planner=pl).risk)
+
+    none = risk(tail_indicators=())
+    np.testing.assert_allclose(none, risk(tail=0.0), rtol=1e-6, atol=1e-9)
+    counted = np.array([i in planner.tail_indicators for i in PLAN_INDICATORS])
+    mine = np.asarray(rg.risk)
+    assert np.all(mine[counted] >= none[counted]) and np.any(mine[counted] > none[counted]
+                                                             + 1e-3)  # peaks over more time
+    np.testing.assert_allclose(mine[~counted], none[~counted], rtol=1e-9)
+
+
+@pytest.mark.extended
 def test_a_failed_model_counts_as_exceeding_and_leaves_the_others(gradients):
     planner, plan, bank, (x, z, t0), _ = gradients
     bad = eqx.tree_at(lambda b: b.trailer.m, bank, bank.trailer.m.at[2].set(jnp.nan))
@@ -143,11 +164,32 @@ def test_a_failed_model_counts_as_exceeding_and_leaves_the_others(gradients):
     np.testing.assert_array_equal(peak[rest], np.asarray(good.peak)[rest])
 
 
+def test_every_plan_keeps_its_bounds_and_one_at_the_lowest_speed_can_speed_up():
+    """For any theta the speed steps keep within -decel_max .. accel_max, the speeds within
+    min_speed .. the top speed and the offsets within offset_max; a plan at the lowest speed
+    has the analytic derivative of its next knot towards a faster one, (accel_max - 0)
+    sigmoid'(theta) times the period (a clip there would give none)."""
+    pl = RobustPlanner()
+    theta = 4.0 * jax.random.normal(jax.random.key(3), (200, 2, pl.knots - 1))
+    v0 = jnp.linspace(5.0, 12.5, 200)
+    plans = jax.vmap(lambda th, v: pl.plan(th, v, 0.0, 12.5))(theta, v0)
+    acc = np.diff(np.asarray(plans.speed), axis=-1) / pl.interval
+    assert acc.min() >= -1.5 - 1e-12 and acc.max() <= 0.5 + 1e-12
+    assert np.asarray(plans.speed).min() >= 5.0 - 1e-12
+    assert np.asarray(plans.speed).max() <= 12.5 + 1e-12
+    assert np.abs(np.asarray(plans.offset)).max() <= 1.0
+    th = pl.theta_hold()
+    dv = jax.grad(lambda t: pl.plan(t, 5.0, 0.0, 12.5).speed[1])(th)[0, 0]
+    s = jax.nn.sigmoid(th[0, 0])
+    np.testing.assert_allclose(dv, 0.5 * s * (1 - s) * pl.interval, rtol=1e-12)
+
+
 def test_settings_are_checked_with_units():
     for kw, match in (({"horizon": 4.5}, r"horizon = 4.5 \[s\]"),
                       ({"indicators": ("lane",)}, "indicators"),
                       ({"offset_max": -1.0}, r"offset_max = -1.0 \[m\]"),
-                      ({"alpha": 1.0}, r"alpha = 1.0 \[-\]")):
+                      ({"alpha": 1.0}, r"alpha = 1.0 \[-\]"),
+                      ({"tail_indicators": ("roll",)}, "tail_indicators")):
         with pytest.raises(ParameterError, match=match):
             RobustPlanner(**kw)
 

@@ -90,10 +90,19 @@ def severity(traj: Trajectory, params: TruckParams, limits: Limits,
     if traj.path is None or lane_width is None:
         lane = jnp.full_like(ltr, jnp.nan)
     else:
-        width = jnp.stack([params.tractor.width, params.trailer.width])
-        m0 = (lane_width - width) / 2
-        lane = jnp.max(1.0 - traj.path.lane_margin / m0, axis=-1)
+        lane = jnp.max(unit_lane_ratios(traj, params, lane_width), axis=-1)
     return jnp.concatenate([roll, ltr[..., None], lane[..., None]], axis=-1)
+
+
+def unit_lane_ratios(traj: Trajectory, params: TruckParams, lane_width: RealScalar
+                     ) -> Float[AnyArray, "*batch time 2"]:
+    """`(T, 2)` the tractor's and the semitrailer's lane ratio 1 - m / m0 along a closed-loop
+    trajectory (m the distance of the unit's outermost outline corner to the lane edge, m0
+    its value centred in a lane `lane_width` [m] wide); `severity`'s lane column is their
+    maximum."""
+    assert traj.path is not None
+    width = jnp.stack([params.tractor.width, params.trailer.width])
+    return 1.0 - traj.path.lane_margin / ((lane_width - width) / 2)
 
 
 def first_exceedance(t: Float[ArrayLike, " time"], ratio: Float[ArrayLike, "time ..."]

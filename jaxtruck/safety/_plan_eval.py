@@ -129,7 +129,7 @@ class PlanningComparison(eqx.Module):
                 "checks": self.checks(), "methods": list(self.methods)}
 
 
-def _measures(scenario, t, x, ratio, s, margins, s_end, names, failed=None):
+def _measures(t, x, ratio, s, margins, s_end, names, failed=None):
     out = outcome(t, x, ratio, s, s_end, names, failed=failed)
     inside = t[None] <= np.nan_to_num(out.t_complete, nan=np.inf)[:, None] + 1e-12
     worst = np.where(inside[..., None], margins, np.inf).min(axis=1)
@@ -167,7 +167,7 @@ def compare(model: TractorSemitrailer, scenario: Scenario, distribution: Abstrac
     width = scenario.path.lane_width
     ratio = eqx.filter_vmap(lambda tr, p: severity(tr, p, adaptation.limits, width))(tr, true)
     s_end = np.asarray(tr.path.s)[:, -1]
-    results = {"none": _measures(scenario, np.asarray(tr.t[0]), tr.x, ratio, tr.path.s,
+    results = {"none": _measures(np.asarray(tr.t[0]), tr.x, ratio, tr.path.s,
                                  np.asarray(tr.path.lane_margin), s_end, names,
                                  failed=np.asarray(base.status) != 0)}
     runs = {}
@@ -176,7 +176,7 @@ def compare(model: TractorSemitrailer, scenario: Scenario, distribution: Abstrac
         r = adapt(model, scenario, true, models, nominal=nominal, adaptation=adaptation,
                   devices=devices, solve=solve)
         failed = np.any(r.step_status != 0, axis=1)
-        results["rule"] = _measures(scenario, r.t, r.x, r.ratio, r.s,
+        results["rule"] = _measures(r.t, r.x, r.ratio, r.s,
                                     lane_margins(scenario, r.x, true), s_end, names, failed)
     speed_only = dataclasses.replace(planner, plan_offset=False, indicators=ROLLOVER)
     for m, pl in (("plan-speed", speed_only), ("plan-speed-offset", planner)):
@@ -187,7 +187,7 @@ def compare(model: TractorSemitrailer, scenario: Scenario, distribution: Abstrac
         run = plan_run(model, scenario, true, models, nominal=nominal, planner=pl,
                        devices=devices, solve=solve)
         runs[m] = run
-        results[m] = _measures(scenario, run.t, run.x, run.ratio, run.s, run.lane_margin,
+        results[m] = _measures(run.t, run.x, run.ratio, run.s, run.lane_margin,
                                s_end, names, np.any(run.step_status != 0, axis=1))
     return PlanningComparison(
         outcomes={m: v[0] for m, v in results.items()},

@@ -65,12 +65,13 @@ def risk_gradients(model: TractorSemitrailer, scenario: Scenario, plan: Plan,
     def risk(knots, dyn):
         p = Plan(knots[0], knots[1], spacing=plan.spacing)
         bank = eqx.combine(dyn, static)
-        return planner.risk(model, scenario, p, x0, z0, jnp.asarray(t0, x0.dtype), bank,
-                            solve, route_end).risk
+        r = planner.risk(model, scenario, p, x0, z0, jnp.asarray(t0, x0.dtype), bank,
+                         solve, route_end).risk
+        return r, r
 
     knots = jnp.stack([plan.speed, plan.offset])
-    value = eqx.filter_jit(risk)(knots, dyn)
-    d_knots, d_models = eqx.filter_jit(jax.jacrev(risk, argnums=(0, 1)))(knots, dyn)
+    (d_knots, d_models), value = eqx.filter_jit(jax.jacrev(risk, argnums=(0, 1),
+                                                           has_aux=True))(knots, dyn)
     wrt_models = eqx.combine(d_models, static)
     wrt_params = eqx.combine(jax.tree.map(lambda a: jnp.sum(a, axis=1), d_models), static)
     return RiskGradients(risk=value, wrt_plan=Plan(d_knots[:, 0], d_knots[:, 1],

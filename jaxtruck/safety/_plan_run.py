@@ -170,8 +170,11 @@ def lane_margins(scenario: Scenario, x, params: TruckParams) -> np.ndarray:
     """`(P, T, 2)` [m] each unit's lane margin along runs `x` `(P, T, n)` of plants `params`
     (a batch), from the states (for runs that did not record it)."""
     assert scenario.path is not None
-    path = scenario.path
-    f = eqx.filter_jit(jax.vmap(jax.vmap(lambda xi, p: path_outputs(path, xi, p).lane_margin,
-                                         in_axes=(0, None))))
-    return np.asarray(f(jnp.asarray(x), params))
+    return np.asarray(_lane_margins(scenario.path, jnp.asarray(x), params))
+
+
+@eqx.filter_jit
+def _lane_margins(path, x, params):
+    one = lambda xi, p: path_outputs(path, xi, p).lane_margin
+    return jax.vmap(jax.vmap(one, in_axes=(0, None)))(x, params)
 

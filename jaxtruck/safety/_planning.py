@@ -6,14 +6,19 @@ closed-loop predictions of the nominal model and N sampled models.
 them, of the target speed v [m/s] and of the reference path's lateral offset d [m] (> 0 left;
 `sim.Planned` drives the path follower with it). The first knot is where the plan in force is
 now (so the target is continuous); the others come from unconstrained numbers theta: the
-speed through accelerations a_k = -decel_max + (accel_max + decel_max) sigmoid(theta_k)
-(so every plan keeps within the bounds), the offset as offset_max tanh(theta_k).
+speed through accelerations a_k = lo_k + (accel_max - lo_k) sigmoid(theta_k), lo_k =
+-decel_max or less braking where that would go below `min_speed` (so every plan keeps within
+the bounds, and a plan at the lowest speed still has a gradient towards a faster one), the
+speed at most the scenario's top speed; the offset as offset_max tanh(theta_k).
 
 **The fail-safe tail**: each prediction runs `tail` seconds (3 s) past the horizon with the
 plan's last speed braking at `decel_max` (not below `min_speed`) and its last offset held, and
-the risk counts that tail. So a plan is safe only if the truck can still slow down for what
-comes after the horizon: without it the plan is safe over its 5 s and the next decision,
-seeing a tighter curve, may find no plan that slows in time.
+the risk of the rollover indicators counts that tail (`tail_indicators`). So a plan is safe
+only if the truck can still slow down for what comes after the horizon: without it the plan
+is safe over its 5 s and the next decision, seeing a tighter curve, may find no plan that
+slows in time. The lane ratios count over the horizon only: braking is the fail-safe for
+rollover, not for the lane, and with the tail counted the planner paid for the tail's own
+lane ratio with speed (on the increasing curve the nominal truck fell to `min_speed`).
 
 **The risk** (`plan_risk`): for each model, each indicator's ratio to its limit (`PLAN_INDICATORS`:
 tractor and semitrailer roll, LTR, and each unit's lane ratio 1 - m / m0, m the distance of the
@@ -48,7 +53,7 @@ import jax.numpy as jnp
 from .._core import as_float as _f, is_concrete as _concrete
 from ..model import ParameterError, TractorSemitrailer, TruckParams
 from ..sim import PathFollower, Planned, Resumed, Scenario, SolveConfig, Trajectory, simulate
-from ._indicators import Limits
+from ._indicators import Limits, severity, unit_lane_ratios
 
 
 PLAN_INDICATORS = ("roll_t", "roll_s", "ltr", "lane_t", "lane_s")
@@ -59,14 +64,11 @@ PLAN_INDICATORS = ("roll_t", "roll_s", "ltr", "lane_t", "lane_s")
 def plan_ratios(traj: Trajectory, params: TruckParams, limits: Limits,
                 lane_width) -> jax.Array:
     """`(T, 5)` the ratio of each of `PLAN_INDICATORS` to its limit along one closed-loop
-    trajectory (`simulate(..., outputs=True)`), as `severity` but the lane ratio per unit."""
+    trajectory (`simulate(..., outputs=True)`): `severity`'s roll and LTR columns, then each
+    unit's lane ratio (`unit_lane_ratios`)."""
     assert traj.outputs is not None and traj.path is not None
-    names = traj.state_names
-    roll = jnp.abs(traj.x[..., [names.index("roll_t"), names.index("roll_s")]]) / limits.roll
-    ltr = jnp.max(jnp.abs(traj.outputs.LTR), axis=-1) / limits.ltr
-    width = jnp.stack([params.tractor.width, params.trailer.width])
-    lane = 1.0 - traj.path.lane_margin / ((lane_width - width) / 2)
-    return jnp.concatenate([roll, ltr[..., None], lane], axis=-1)
+    return jnp.concatenate([severity(traj, params, limits)[..., :3],
+                            unit_lane_ratios(traj, params, lane_width)], axis=-1)
 
 
 class Plan(eqx.Module):
@@ -112,7 +114,8 @@ class RobustPlanner(eqx.Module):
     """The planner's settings (see the module docstring).
 
     - `limits`, `indicators` (the constraining ones of `PLAN_INDICATORS`; default rollover and
-      the semitrailer's lane); `plan_offset`: optimise the lateral offset (else speed only);
+      the semitrailer's lane); `tail_indicators`: the ones the fail-safe tail counts;
+      `plan_offset`: optimise the lateral offset (else speed only);
     - `interval` [s] (1): decision period, also the knot spacing; `horizon` [s] (5);
       `tail` [s] (3): the fail-safe tail predicted after the horizon; `dt` [s] (0.1): save
       step of the predictions;
@@ -129,6 +132,8 @@ class RobustPlanner(eqx.Module):
     limits: Limits = eqx.field(default_factory=Limits)
     indicators: tuple[str, ...] = eqx.field(static=True,
                                             default=("roll_t", "roll_s", "ltr", "lane_s"))
+    tail_indicators: tuple[str, ...] = eqx.field(static=True,
+                                                 default=("roll_t", "roll_s", "ltr"))
     plan_offset: bool = eqx.field(static=True, default=True)
     interval: float = eqx.field(static=True, default=1.0)
     horizon: float = eqx.field(static=True, default=5.0)
@@ -158,6 +163,9 @@ class RobustPlanner(eqx.Module):
         if unknown or not self.indicators:
             raise ParameterError(f"RobustPlanner.indicators must be a non-empty selection of "
                                  f"{PLAN_INDICATORS}, got {self.indicators}")
+        if [i for i in self.tail_indicators if i not in PLAN_INDICATORS]:
+            raise ParameterError(f"RobustPlanner.tail_indicators must be a selection of "
+                                 f"{PLAN_INDICATORS}, got {self.tail_indicators}")
         for name, unit in (("interval", "s"), ("horizon", "s"), ("dt", "s"), ("beta", "-"),
                            ("accel_ref", "m/s^2"), ("offset_rate_ref", "m/s"),
                            ("learning_rate", "-")):
@@ -215,13 +223,17 @@ class RobustPlanner(eqx.Module):
     def plan(self, theta, v0, d0, v_max) -> Plan:
         """The `Plan` of `theta` `(2, K - 1)` from the speed `v0` [m/s] and offset `d0` [m]
         in force now, the speed at most `v_max` [m/s]."""
-        a = -self.decel_max + (self.accel_max + self.decel_max) * jax.nn.sigmoid(theta[0])
+        floor = jnp.minimum(self.min_speed, v0)
 
-        def up(v, ak):
-            v = jnp.clip(v + ak * self.interval, jnp.minimum(self.min_speed, v0), v_max)
+        def up(v, th):
+            # the braking bound shrinks to what reaches the floor: no flat, gradient-free
+            # stretch of theta below it (a plain clip there left a plan at the floor stuck)
+            lo = jnp.maximum(-self.decel_max, (floor - v) / self.interval)
+            v = jnp.minimum(v + (lo + (self.accel_max - lo) * jax.nn.sigmoid(th))
+                            * self.interval, v_max)
             return v, v
 
-        _, v = jax.lax.scan(up, v0, a)
+        _, v = jax.lax.scan(up, v0, theta[0])
         d = self.offset_max * jnp.tanh(theta[1]) * float(self.plan_offset)
         return Plan(jnp.concatenate([jnp.reshape(v0, (1,)), v]),
                     jnp.concatenate([jnp.reshape(d0, (1,)), d]), spacing=self.interval)
@@ -241,7 +253,12 @@ class RobustPlanner(eqx.Module):
         assert tr.path is not None
         ratio = plan_ratios(tr, params, self.limits, scenario.path.lane_width)
         on_route = jnp.cumprod(tr.path.s <= route_end).astype(bool)
-        return jnp.where(on_route[:, None], ratio, 0.0), tr.path.s, tr.success
+        counted = on_route[:, None] & ((ts <= t0 + self.horizon + 0.5 * self.dt)[:, None]
+                                       | self._in_tail()[None, :])
+        return jnp.where(counted, ratio, 0.0), tr.path.s, tr.success
+
+    def _in_tail(self) -> jax.Array:
+        return jnp.array([i in self.tail_indicators for i in PLAN_INDICATORS])
 
     def with_tail(self, plan: Plan) -> Plan:
         """`plan` followed by the fail-safe tail: braking at `decel_max` from its last speed
