@@ -178,7 +178,7 @@ def test_bad_stage_and_unwritable_folder_give_one_clear_line(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_interrupted_run_leaves_no_file_of_its_own(tmp_path):
     """SIGTERM after the first stage has finished (its figures are drawn, in the staging
     folder): exit status 143, the folder holds what it held before, no staging folder, no
@@ -232,12 +232,13 @@ def _children(pid):
 FIGURES = ("fig2_planar_C_alpha", "fig3_angles_inertia", "fig4_angles_mass_height",
            "sweep_x_t_over_y_t", "fig5_ic_predictions", "increasing-curve_propagation",
            "fig6_ot_predictions", "fig7_ic_speed_adaptation", "ic_adaptation_summary",
-           "fit_sine-steer", "fit_slalom", "ic_limits_by_friction")
+           "fit_sine-steer", "fit_slalom", "ic_limits_by_friction", "increasing-curve_plans",
+           "increasing-curve_plan_risk", "increasing-curve_plan_tradeoff")
 
 
 @pytest.mark.slow
 def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_path):
-    """`jaxtruck paper --quick` (.ci/run runs it: `pytest -m slow tests/test_paper.py`): every
+    """`jaxtruck paper --quick` (.ci/run runs this test, marked slow): every
     figure as PNG and PDF, the npz of every study, report.md and report.json whose verdicts
     are those of `report.verdicts` on the measured numbers it holds; then a rerun of one stage
     into the same folder leaves only that run's files."""
@@ -269,6 +270,15 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
     assert lim["linear_all"]["lift_off_kmh"] == 50.0 and "## Limits of the increasing" in md
     assert lim["magic_formula_0.3"]["lane_departure_kmh"] < lim["linear_all"][
         "lane_departure_kmh"]
+    # the planning study: the four methods on the same plants, the rule's plants as many as
+    # the planner's, the targets judged, and its table in report.md
+    plan = data["measured"]["planning"]
+    assert plan["methods"] == ["none", "rule", "plan-speed", "plan-speed-offset"]
+    assert plan["table"]["plants (all runs solved)"] == dict.fromkeys(plan["methods"], 2.0)
+    assert set(plan["checks"]) == {"no more exceedances than the rule",
+                                   "trailer inside its lane on every plant",
+                                   "completes no later than the rule"}
+    assert "## Robust planning against the rule" in md
     assert data["meta"]["tyres"] == "linear"
     assert set(data["meta"]["timings_s"]) == {*paper.STAGES, "total"}
     assert not list(out.glob(".paper-partial-*")) and not list(out.glob("*.tmp"))

@@ -349,7 +349,7 @@ LAYOUTS = (SIMULATE, SENSITIVITY, PREDICT, WARN, PLAN, FIT_REPORT, RECORDING, PA
 
 PAPER_STUDY = {"sensitivity": PAPER_SENSITIVITY, "prediction_increasing-curve": PREDICT,
                "prediction_overtake": PREDICT, "adaptation": WARN,
-               "estimation": PAPER_ESTIMATION, "limits": PAPER_LIMITS}
+               "estimation": PAPER_ESTIMATION, "limits": PAPER_LIMITS, "planning": PLAN}
 """The layout of each `jaxtruck paper` stage's npz."""
 
 

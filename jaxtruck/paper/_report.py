@@ -145,6 +145,27 @@ def _limits_lines(measured: dict) -> list[str]:
     return out
 
 
+def _planning_lines(measured: dict) -> list[str]:
+    pl = measured.get("planning")
+    if not pl:
+        return []
+    methods = pl["methods"]
+    out = ["", "## Robust planning against the rule", "",
+           f"The increasing curve with {pl['plants']} true plants that no method knows and "
+           f"{pl['samples']} models (other draws of the same distribution, eps "
+           f"{100 * pl['eps']:g} %; roll limit 4 deg, LTR 0.8): no adaptation, the paper's "
+           f"rule, the robust planner on speed only and on speed and lane offset "
+           f"({pl['iterations']} Adam steps a decision). Rows over the plants whose runs all "
+           f"solved.", "", "| | " + " | ".join(methods) + " |",
+           "|---|" + "---|" * len(methods)]
+    for name, row in pl["table"].items():
+        out.append(f"| {name} | " + " | ".join(_g(row[m]) for m in methods) + " |")
+    if pl["checks"]:
+        out += ["", "Targets of the planner with offset: " + "; ".join(
+            f"{k}: {'met' if v else 'not met'}" for k, v in pl["checks"].items()) + "."]
+    return out
+
+
 def render_markdown(measured: dict, meta: dict) -> str:
     """`report.md`: the run's settings, the claims table, what jaxtruck adds, timings."""
     rows = verdicts(measured)
@@ -171,6 +192,7 @@ def render_markdown(measured: dict, meta: dict) -> str:
     if beyond:
         out += ["", "## What jaxtruck adds", "", *beyond]
     out += _limits_lines(measured)
+    out += _planning_lines(measured)
     out += ["", "## Figures", ""]
     for name in meta.get("figures", []):
         out.append(f"- `{name}.png` / `{name}.pdf`")

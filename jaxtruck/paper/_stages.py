@@ -14,6 +14,7 @@ from ..safety import LANE_DEPARTURE, ROLLOVER, Limits, SpeedAdaptation, evaluate
 from ..sim import get_scenario
 from ..uncertainty import Uniform
 from ._limits import limits_study
+from ._planning import planning_study
 from ._predictions import prediction_study
 from ._sensitivity import sensitivity_study
 from ._sizes import EPS, SETTLE, TRUTH, Sizes, Study, envelope_oscillations, timed
@@ -111,10 +112,10 @@ def estimation_study(params: TruckParams, sizes: Sizes, *, seed: int = 0,
 
 
 STAGES: Sequence[str] = ("sensitivity", "prediction_increasing-curve", "prediction_overtake",
-                         "adaptation", "estimation", "limits")
+                         "adaptation", "estimation", "limits", "planning")
 # the order to start them in, the longest first (measured at the quick size)
-STAGES_BY_COST: Sequence[str] = ("estimation", "prediction_increasing-curve", "adaptation",
-                                 "limits", "sensitivity", "prediction_overtake")
+STAGES_BY_COST: Sequence[str] = ("planning", "estimation", "prediction_increasing-curve",
+                                 "adaptation", "limits", "sensitivity", "prediction_overtake")
 
 
 def run_stage(name: str, params: TruckParams, sizes: Sizes,
@@ -133,4 +134,6 @@ def run_stage(name: str, params: TruckParams, sizes: Sizes,
         return estimation_study(params, sizes, model=model)
     if name == "limits":
         return limits_study(params, sizes, model)
+    if name == "planning":
+        return planning_study(params, sizes, model=model)
     raise InputError(f"unknown stage {name!r}; known: {', '.join(STAGES)}")

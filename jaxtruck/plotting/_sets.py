@@ -7,6 +7,7 @@ import numpy as np
 
 from ..model import ROLL_LIMIT_DEG, TruckParams
 from ._adaptation import plot_adaptation_roll, plot_adaptation_summary
+from ._planning import plan_figures
 from ._runs import plot_closed_loop, plot_fit, plot_trajectory
 from ._sensitivity import (
     plot_importance,
@@ -157,6 +158,9 @@ def paper_figures(study: str, arrays: dict, measured: dict) -> dict:
                            title_prefix="estimation: ")
     if study == "limits":
         return {"ic_limits_by_friction": _limits(arrays, measured)}
+    if study == "planning":
+        return plan_figures(arrays, "increasing-curve", eps=measured["eps"],
+                            plants=measured["plants"])
     raise ValueError(f"paper_figures: unknown study {study!r}")
 
 
