@@ -229,10 +229,10 @@ def test_every_python_block_of_the_docs_parses_or_says_why_not():
 
 
 # pages whose examples run minutes on 2 cores (measured: paper 489 s, estimation 183 s,
-# uncertainty 164 s, safety 115 s; planning compiles the reverse-mode ensemble): in the
-# slow suite; the others (about 5 min) in extended
+# uncertainty 164 s, hybrid 147 s, safety 115 s, sensitivities 71 s; planning compiles the
+# reverse-mode ensemble): in the slow suite; the others (about 3 min) in extended
 SLOW_PAGES = {"guide/paper", "guide/estimation", "guide/uncertainty", "guide/safety",
-              "guide/planning"}
+              "guide/planning", "guide/hybrid", "guide/sensitivities"}
 
 
 def _page_id(page: Path) -> str:

@@ -108,7 +108,7 @@ def test_papers_findings_on_the_increasing_curve(ic_protocol, ic):
     assert (roll > 4.0).any() and np.degrees(np.abs(pred.nominal[..., i]).max()) < 4.0
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_overtake_spreads_less_than_the_increasing_curve(ic_protocol, ic, ot_protocol):
     ot = predict(ot_protocol, Uniform.relative(P, PAPER_PARAMETERS, 0.15), n=100, seed=0)
     assert (ot.status == 0).all()

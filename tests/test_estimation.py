@@ -287,7 +287,7 @@ def test_multiple_shooting_layout_and_block_jacobian():
     np.testing.assert_allclose(np.asarray(J), np.asarray(J2), atol=1e-9 * float(np.abs(J2).max()))
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_block_jacobian_has_the_columns_of_a_small_learned_residual():
     """With a `SaturationResidual` (3 weights, knots at utilisations the run reaches) the
     unknowns are theta, the weights, then the nodes; the block Jacobian has a column for
@@ -573,7 +573,7 @@ def test_predictions_measure_the_lateral_accelerations_at_the_sensors(sine_sense
 
 
 @pytest.mark.extended
-@pytest.mark.parametrize("method", ["lm", "adam"])
+@pytest.mark.parametrize("method", ["lm", pytest.param("adam", marks=pytest.mark.slow)])
 def test_the_loss_history_has_the_loss_after_every_step(method):
     """Three steps from 20 % off on a short noise-free run: the history holds the start and
     every step's loss (steps + 1 values, the first the start's loss), and under LM it never
@@ -594,7 +594,7 @@ def test_the_loss_history_has_the_loss_after_every_step(method):
     assert summary["fit_cap_train"] == r.fit_cap and summary["loss_history"] == r.loss_history
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_fit_cli_fits_a_csv_recording_as_it_fits_the_npz(tmp_path, capsys):
     """make-data writes the same run as CSV and as npz; one LM step of `jaxtruck fit` on
     each gives the same estimate (the CSV's metadata carries the initial speed)."""

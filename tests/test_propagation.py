@@ -59,7 +59,7 @@ def test_propagation_matches_monte_carlo_at_5_percent(ic_protocol, box, mc, meth
                                rtol=1e-10, atol=1e-30)
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_worst_case_is_at_least_the_worst_of_the_samples(ic_protocol, box, mc):
     wc = worst_case(ic_protocol, box, PeakRoll(), windows=[WINDOW], starts=3, steps=12,
                     seed=12345)  # starts independent of the Monte Carlo's key
