@@ -85,16 +85,16 @@ class Sizes:
     plan_iterations: int = 8
 
 
-_SWEEP = dict(sweep_speeds_kmh=SWEEP_SPEEDS_KMH, sweep_steer_deg=SWEEP_STEER_DEG)
 QUICK = Sizes(name="quick", samples=20, mc_samples=500, plants=4, adaptation_samples=20,
               rank=False, closed_loop=False, train=("sine-steer",), held_out=("slalom",),
-              fit_steps=8, worst_case=False, **_SWEEP)
+              fit_steps=8, worst_case=False, sweep_speeds_kmh=SWEEP_SPEEDS_KMH,
+              sweep_steer_deg=SWEEP_STEER_DEG)
 FULL = Sizes(name="full", samples=100, mc_samples=10_000, plants=50, adaptation_samples=100,
              rank=True, closed_loop=True,
              train=("ramp-steer", "sine-steer", "lane-change", "increasing-curve", "overtake"),
              held_out=("slalom", "acceleration"), fit_steps=100, worst_case=True,
              limit_speeds_kmh=tuple(25.0 + 2.5 * k for k in range(23)), plan_plants=50,
-             plan_samples=20, **_SWEEP)
+             plan_samples=20, sweep_speeds_kmh=SWEEP_SPEEDS_KMH, sweep_steer_deg=SWEEP_STEER_DEG)
 
 
 @dataclasses.dataclass
