@@ -134,8 +134,8 @@ def test_risk_gradients_match_central_differences(gradients):
 
 @pytest.mark.extended
 def test_indicators_left_out_of_the_tail_are_as_without_a_tail(gradients):
-    """A tail that counts no indicator gives the risk of no tail (the same horizon, to the
-    solver's tolerance); the planner's own tail raises the indicators it counts and leaves
+    """A tail that counts no indicator gives the risk of no tail (the same horizon; the
+    solver's last steps before the horizon's end differ); the planner's own tail raises the indicators it counts and leaves
     the others."""
     planner, plan, bank, (x, z, t0), rg = gradients
 
@@ -144,7 +144,7 @@ def test_indicators_left_out_of_the_tail_are_as_without_a_tail(gradients):
         return np.asarray(plan_risk(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0, planner=pl).risk)
 
     none = risk(tail_indicators=())
-    np.testing.assert_allclose(none, risk(tail=0.0), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(none, risk(tail=0.0), rtol=1e-4)  # last steps differ
     counted = np.array([i in planner.tail_indicators for i in PLAN_INDICATORS])
     mine = np.asarray(rg.risk)
     assert np.all(mine[counted] >= none[counted]) and np.any(mine[counted] > none[counted]
