@@ -270,10 +270,10 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
     assert lim["linear_all"]["lift_off_kmh"] == 50.0 and "## Limits of the increasing" in md
     assert lim["magic_formula_0.3"]["lane_departure_kmh"] < lim["linear_all"][
         "lane_departure_kmh"]
-    # the planning study: the four methods on the same plants, the rule's plants as many as
-    # the planner's, the targets judged, and its table in report.md
+    # the planning study: the quick size's methods on the same plants, all solved, the
+    # targets judged, and its table in report.md
     plan = data["measured"]["planning"]
-    assert plan["methods"] == ["none", "rule", "plan-speed", "plan-speed-offset"]
+    assert plan["methods"] == ["none", "rule", "plan-speed-offset"]
     assert plan["table"]["plants (all runs solved)"] == dict.fromkeys(plan["methods"], 2.0)
     assert set(plan["checks"]) == {"no more exceedances than the rule",
                                    "trailer inside its lane on every plant",

@@ -135,8 +135,8 @@ def test_risk_gradients_match_central_differences(gradients):
 @pytest.mark.extended
 def test_indicators_left_out_of_the_tail_are_as_without_a_tail(gradients):
     """A tail that counts no indicator gives the risk of no tail (the same horizon; the
-    solver's last steps before the horizon's end differ); the planner's own tail raises the indicators it counts and leaves
-    the others."""
+    solver's last steps before the horizon's end differ); the planner's own tail raises the
+    indicators it counts and leaves the others."""
     planner, plan, bank, (x, z, t0), rg = gradients
 
     def risk(**kw):

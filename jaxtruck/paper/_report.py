@@ -145,6 +145,11 @@ def _limits_lines(measured: dict) -> list[str]:
     return out
 
 
+_METHOD_WORDS = {"none": "no adaptation", "rule": "the paper's rule",
+                 "plan-speed": "the robust planner on speed only",
+                 "plan-speed-offset": "the robust planner on speed and lane offset"}
+
+
 def _planning_lines(measured: dict) -> list[str]:
     pl = measured.get("planning")
     if not pl:
@@ -153,13 +158,14 @@ def _planning_lines(measured: dict) -> list[str]:
     out = ["", "## Robust planning against the rule", "",
            f"The increasing curve with {pl['plants']} true plants that no method knows and "
            f"{pl['samples']} models (other draws of the same distribution, eps "
-           f"{100 * pl['eps']:g} %; roll limit 4 deg, LTR 0.8): no adaptation, the paper's "
-           f"rule, the robust planner on speed only and on speed and lane offset "
-           f"({pl['iterations']} Adam steps a decision). Rows over the plants whose runs all "
-           f"solved.", "", "| | " + " | ".join(methods) + " |",
+           f"{100 * pl['eps']:g} %; roll limit 4 deg, LTR 0.8). Methods: "
+           + "; ".join(f"`{m}` {_METHOD_WORDS.get(m, '')}" for m in methods)
+           + f" ({pl['iterations']} Adam steps a decision). Rows over the plants whose runs "
+           f"all solved.", "", "| | " + " | ".join(methods) + " |",
            "|---|" + "---|" * len(methods)]
     for name, row in pl["table"].items():
-        out.append(f"| {name} | " + " | ".join(_g(row[m]) for m in methods) + " |")
+        out.append(f"| {name.replace('|', chr(92) + '|')} | "
+                   + " | ".join(_g(row[m]) for m in methods) + " |")
     if pl["checks"]:
         out += ["", "Targets of the planner with offset: " + "; ".join(
             f"{k}: {'met' if v else 'not met'}" for k, v in pl["checks"].items()) + "."]

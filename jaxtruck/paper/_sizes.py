@@ -63,8 +63,8 @@ class Sizes:
     `fit_steps`: most Levenberg-Marquardt steps (it converged in 8 on the quick example);
     `worst_case`: the gradient-ascent worst-case search beside the propagation;
     `limit_speeds_kmh`: the speed grid [km/h] of the limits study (`_limits.py`);
-    `plan_plants`, `plan_samples`, `plan_iterations`: true plants, models and Adam steps a
-    decision of the robust planning study (`_planning.py`)."""
+    `plan_plants`, `plan_samples`, `plan_iterations`, `plan_methods`: true plants, models,
+    Adam steps a decision and the methods of the robust planning study (`_planning.py`)."""
 
     name: str
     samples: int
@@ -81,8 +81,9 @@ class Sizes:
     worst_case: bool
     limit_speeds_kmh: tuple[float, ...] = tuple(25.0 + 5.0 * k for k in range(12))
     plan_plants: int = 2
-    plan_samples: int = 4
-    plan_iterations: int = 8
+    plan_samples: int = 3
+    plan_iterations: int = 3
+    plan_methods: tuple[str, ...] = ("none", "rule", "plan-speed-offset")
 
 
 QUICK = Sizes(name="quick", samples=20, mc_samples=500, plants=4, adaptation_samples=20,
@@ -94,7 +95,9 @@ FULL = Sizes(name="full", samples=100, mc_samples=10_000, plants=50, adaptation_
              train=("ramp-steer", "sine-steer", "lane-change", "increasing-curve", "overtake"),
              held_out=("slalom", "acceleration"), fit_steps=100, worst_case=True,
              limit_speeds_kmh=tuple(25.0 + 2.5 * k for k in range(23)), plan_plants=50,
-             plan_samples=20, sweep_speeds_kmh=SWEEP_SPEEDS_KMH, sweep_steer_deg=SWEEP_STEER_DEG)
+             plan_samples=20, plan_iterations=8,
+             plan_methods=("none", "rule", "plan-speed", "plan-speed-offset"),
+             sweep_speeds_kmh=SWEEP_SPEEDS_KMH, sweep_steer_deg=SWEEP_STEER_DEG)
 
 
 @dataclasses.dataclass
