@@ -149,7 +149,7 @@ def test_sensitivity_tyres_reach_the_simulation_and_the_metadata(tmp_path, capsy
         assert np.isfinite(fia[k]).all() and np.abs(fia[k] - lin[k]).max() > 0.02 * peak, k
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_sensitivity_runs_in_float32(tmp_path):
     from jaxtruck.uncertainty import sensitivities
 

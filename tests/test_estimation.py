@@ -572,8 +572,8 @@ def test_predictions_measure_the_lateral_accelerations_at_the_sensors(sine_sense
         assert np.abs(pred[:, j] - clean.columns[name]).max() < 0.03 * away, name
 
 
-@pytest.mark.extended
-@pytest.mark.parametrize("method", ["lm", pytest.param("adam", marks=pytest.mark.slow)])
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
+@pytest.mark.parametrize("method", ["lm", "adam"])
 def test_the_loss_history_has_the_loss_after_every_step(method):
     """Three steps from 20 % off on a short noise-free run: the history holds the start and
     every step's loss (steps + 1 values, the first the start's loss), and under LM it never

@@ -147,7 +147,7 @@ def test_closed_loop_ic_matches_central_differences():
         assert c < 0.1 * o, (par, c, o)
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_open_loop_driver_reproduces_the_closed_loop_run():
     p, sc = TruckParams.nominal(), increasing_curve(duration=8.0)
     model = TractorSemitrailer()

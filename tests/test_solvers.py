@@ -59,7 +59,7 @@ def test_batch_equals_single_rollouts():
     assert (ens.status == 0).all()
 
 
-@pytest.mark.extended
+@pytest.mark.slow  # (over a minute on 2 cores; `pytest -m slow`)
 def test_scan_path_takes_the_same_steps_as_diffrax():
     """`fixed_steps` (lax.scan) against Diffrax's loop with the same RK4: the same states on
     the step grid, in a batch too, and the same forward-mode derivative."""

@@ -50,7 +50,7 @@ def test_equal_drive_slips_on_unequal_loads_turn_the_truck():
     assert 0.015 <= min(d.values()) and max(d.values()) <= 0.025
 
 
-@pytest.mark.extended  # (30 s: two command-line runs)
+@pytest.mark.slow  # (44 s on 2 cores: two command-line runs; `pytest -m slow`)
 def test_a_low_friction_tyre_slides_out_where_the_linear_tyre_holds(tmp_path):
     low = re.sub(r"(?m)^(LMU[XY]\s*=\s*)\S+", r"\g<1>0.35", TRUCK_TIR.read_text())
     tir = tmp_path / "low-friction.tir"
