@@ -4,8 +4,8 @@
 - `docs/data/paper-report.json`: the `report.json` of a full-size `jaxtruck paper` run;
 - `docs/data/paper-report-quick-linear.json`, `paper-report-quick-mf.json`: the `report.json`
   of `jaxtruck paper --quick` with the linear tyre and with `--tyres mf`;
-- `docs/data/plan-ic.json`: written by `jaxtruck plan --summary FILE` (the planner against the
-  rule on the increasing curve);
+- `docs/data/plan-ic.json`, `plan-ot.json`: written by `jaxtruck plan --summary FILE` (the
+  planner against the rule on the increasing curve and on the overtake);
 - `docs/data/bench-planning.json`: written by `python benchmarks/bench_planning.py --out FILE`.
 
 Each table says which file and which command its numbers come from. The site's build hook
@@ -27,6 +27,7 @@ PAPER = DATA / "paper-report.json"
 PAPER_QUICK_LINEAR = DATA / "paper-report-quick-linear.json"
 PAPER_QUICK_MF = DATA / "paper-report-quick-mf.json"
 PLAN_IC = DATA / "plan-ic.json"
+PLAN_OT = DATA / "plan-ot.json"
 BENCH_PLANNING = DATA / "bench-planning.json"
 
 
@@ -151,9 +152,9 @@ def _without_paths(command: str) -> str:
     return " ".join(out)
 
 
-def plan_comparison() -> str:
+def plan_comparison(path: Path = PLAN_IC) -> str:
     """The four methods on the same unknown plants, one column each, and the targets."""
-    d = _load(PLAN_IC)
+    d = _load(path)
     methods = d["methods"]
     order = sorted(d["table"], key=lambda n: _PLAN_ROWS.index(n) if n in _PLAN_ROWS else 99)
     rows = [[name.replace("|", "\\|")] + [_g(d["table"][name][m], 3) for m in methods]
@@ -168,7 +169,7 @@ def plan_comparison() -> str:
             f"{_g(d['timings_s']['comparison'], 3)} s on {meta['cpu_count']} CPU cores.")
     return "\n".join([head, "", _table([""] + [_METHOD_NAMES[m] for m in methods], rows), "",
                       f"Targets for (iv): {targets}.", "",
-                      _source(PLAN_IC, _without_paths(meta["command"]), meta["date"])])
+                      _source(path, _without_paths(meta["command"]), meta["date"])])
 
 
 def plan_realtime() -> str:
@@ -358,6 +359,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "paper-claims": paper_claims,
     "paper-claims-by-tyre": paper_claims_by_tyre,
     "plan-comparison": plan_comparison,
+    "plan-comparison-ot": lambda: plan_comparison(PLAN_OT),
     "plan-realtime": plan_realtime,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,

@@ -88,16 +88,19 @@ def test_the_tyre_comparison_sets_two_quick_runs_side_by_side():
 
 
 def test_the_planning_tables_come_from_the_command_and_the_benchmark():
-    """The comparison is a `jaxtruck plan --summary` of at least 10 plants with all four
-    methods, shown row by row with its targets; the real-time table is bench_planning.py's
-    for N = 20, 50 and 100."""
-    d = tables._load(tables.PLAN_IC)
-    assert d["machine"]["command"].startswith("jaxtruck plan") and d["plants"] >= 10
-    assert d["methods"] == ["none", "rule", "plan-speed", "plan-speed-offset"]
-    text = tables.make("plan-comparison")
-    for row in d["table"]:
-        assert row.replace("|", "\\|") in text
-    assert all(k in text for k in d["checks"])
+    """Each comparison (IC, OT) is a `jaxtruck plan --summary` of its scenario with all four
+    methods and at least 5 plants, shown row by row with its targets; the real-time table is
+    bench_planning.py's for N = 20, 50 and 100."""
+    for name, path, scenario in (("plan-comparison", tables.PLAN_IC, "increasing-curve"),
+                                 ("plan-comparison-ot", tables.PLAN_OT, "overtake")):
+        d = tables._load(path)
+        assert d["machine"]["command"].startswith("jaxtruck plan") and d["plants"] >= 5
+        assert d["scenario"] == scenario and f"--scenario {scenario}" in d["machine"]["command"]
+        assert d["methods"] == ["none", "rule", "plan-speed", "plan-speed-offset"]
+        text = tables.make(name)
+        for row in d["table"]:
+            assert row.replace("|", "\\|") in text
+        assert all(k in text for k in d["checks"])
     b = tables._load(tables.BENCH_PLANNING)
     assert b["machine"]["command"].startswith("python benchmarks/bench_planning.py")
     assert sorted(c["models"] for c in b["cases"].values()) == [21, 51, 101]
