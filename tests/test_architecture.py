@@ -21,9 +21,10 @@ ALLOWED = {
     "safety": BASE | {"model", "sim", "io", "uncertainty"},
     "estimation": BASE | {"model", "sim", "io", "uncertainty"},
     "plotting": BASE | {"model", "io"},
+    "env": BASE | {"model", "sim", "io", "uncertainty", "safety", "plotting"},
     "paper": BASE | {"model", "sim", "io", "uncertainty", "safety", "estimation", "plotting"},
     "cli": BASE | {"model", "sim", "io", "uncertainty", "safety", "estimation", "plotting",
-                   "paper"},
+                   "paper", "env"},
 }
 FRONT = {"__init__", "_compat"}  # the package's front and the 0.9 import paths
 PHYSICS_KERNELS = {"_evaluate", "mass_and_forcing_ad"}  # one evaluation of the model each

@@ -7,6 +7,11 @@ from ._adaptation import (
     plot_adaptation_roll as plot_adaptation_roll,
     plot_adaptation_summary as plot_adaptation_summary,
 )
+from ._animate import (
+    animate as animate,
+    plan_view as plan_view,
+    plan_view_rgb as plan_view_rgb,
+)
 from ._planning import (
     plan_figures as plan_figures,
     plot_plan_risk as plot_plan_risk,
