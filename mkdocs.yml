@@ -105,6 +105,7 @@ nav:
       - Uncertainty: guide/uncertainty.md
       - Warning and speed adaptation: guide/safety.md
       - Robust planning: guide/planning.md
+      - Learning environment: guide/learning.md
       - Parameter estimation: guide/estimation.md
       - The hybrid model: guide/hybrid.md
       - Scaling out: guide/scaling.md
@@ -122,6 +123,7 @@ nav:
       - jaxtruck.estimation: api/estimation.md
       - jaxtruck.plotting: api/plotting.md
       - jaxtruck.paper: api/paper.md
+      - jaxtruck.env: api/env.md
       - jaxtruck.cli: api/cli.md
   - Examples:
       - examples/01_quick_start.ipynb
@@ -131,6 +133,7 @@ nav:
       - examples/05_warning_and_speed_adaptation.ipynb
       - examples/06_learning_pipeline.ipynb
       - examples/07_robust_planning.ipynb
+      - examples/08_learning_environment.ipynb
   - Design notes: design-notes.md
   - Development: development.md
   - Changelog: changelog.md

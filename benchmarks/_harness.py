@@ -88,5 +88,11 @@ def interleaved(cases: dict, repeats: int = 7, number: int = 1) -> dict:
             for name, t in times.items()}
 
 
-def emit(result: dict):
+def emit(result: dict, out: str | None = None):
+    """Print `result` as JSON, and write it to the file `out` (whole or not at all)."""
     print(json.dumps(result, indent=1))
+    if out:
+        tmp = out + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(result, f, indent=1)
+        os.replace(tmp, out)

@@ -4,8 +4,10 @@
 # to install; jaxtruck from this checkout):
 #   1. the paper's IC window (adaptive Tsit5, closed loop), bench_ensemble.py;
 #   2. the suite's open-loop ramp steer with fixed-step RK4 (dt 0.05 s), run.py --cases
-#      throughput (its CasADi rows are skipped where CasADi is not installed).
-# Prints four JSON objects.
+#      throughput (its CasADi rows are skipped where CasADi is not installed);
+#   3. the learning environment's batched steps, with and without the gradient,
+#      bench_env.py (1 024 ... 262 144 trucks).
+# Prints six JSON objects.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
@@ -15,4 +17,6 @@ for dtype in "" --float32; do
     --sizes 1e4,1e5,1e6 --chunk-size 262144 $dtype
   python3 benchmarks/run.py --devices 1 --cases throughput --sizes 1e4,1e5,1e6 \
     --chunk-size 262144 --repeats 2 $dtype
+  python3 benchmarks/bench_env.py --devices 1 --sizes 1024,16384,262144 --grad-chunk 16384 \
+    --repeats 2 $dtype
 done

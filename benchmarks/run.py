@@ -580,12 +580,7 @@ def main():
         RESULT["float32"] = case_float32()
     if "compile_cache" in CASES:
         RESULT["compile_cache"] = case_compile_cache()
-    emit(RESULT)
-    if args.out:
-        tmp = args.out + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(RESULT, f, indent=1)
-        os.replace(tmp, args.out)
+    emit(RESULT, args.out)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@
 - the notebooks of `notebooks/` become the pages `examples/<name>.ipynb` (mkdocs-jupyter
   renders them, executed at build time);
 - a line `<!-- generated: NAME -->` is replaced by the table `NAME` of `docs/tables.py`, made
-  from the committed JSON in `docs/data/` (an unknown name fails the build).
+  from the committed JSON in `docs/data/` (an unknown name fails the build);
+- the figures of `FIGURES` (`assets/generated/<name>.png`) are drawn from the same JSON by
+  jaxtruck's plotting functions, so that no figure is committed.
 """
 
 import importlib
@@ -27,7 +29,7 @@ import tables  # noqa: E402
 
 
 SUBPACKAGES = ("model", "sim", "io", "uncertainty", "safety", "estimation", "plotting",
-               "paper", "cli")  # the flow of data: each uses only those before it
+               "paper", "env", "cli")  # the flow of data: each uses only those before it
 # section titles of the defining modules, in the order of the pages; a module not named here
 # comes last, titled by its file name
 TITLES = {
@@ -57,6 +59,9 @@ TITLES = {
     "plotting._style": "Style and saving", "plotting._runs": "Runs",
     "plotting._sensitivity": "Sensitivities", "plotting._uncertainty": "Predictions",
     "plotting._adaptation": "Speed adaptation", "plotting._sets": "Figure sets",
+    "plotting._animate": "Plan view and animation", "plotting._learning": "Learning curves",
+    "env._env": "The environment", "env._gym": "Gymnasium environments",
+    "env._learn": "Policy learning by gradient",
 }
 MARKER = re.compile(r"^<!-- generated: ([a-z0-9-]+) -->$", re.M)
 
@@ -149,6 +154,28 @@ def api_overview() -> str:
     return "\n".join(rows)
 
 
+def _learning_figure() -> bytes:
+    import io
+    import json
+
+    import matplotlib.pyplot as plt
+
+    from jaxtruck.plotting import plot_learning_curves
+
+    d = json.loads(tables.LEARN_COMPARE.read_text())
+    fig = plot_learning_curves({"APG": d["apg"]["curve"], "PPO (rejax)": d["ppo"]["curve"]},
+                               title="increasing curve, randomised trailers: "
+                                     "docs/data/learn-compare.json")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+FIGURES = {"learning-apg-ppo": _learning_figure}
+"""The figures made at build time: name -> a function returning PNG bytes."""
+
+
 @event_priority(100)  # before mkdocs-jupyter wraps the notebooks' files
 def on_files(files: Files, config) -> Files:
     pkg = _package()
@@ -158,6 +185,8 @@ def on_files(files: Files, config) -> Files:
         files.append(File.generated(config, uri, content=text))
     for nb in sorted((ROOT / "notebooks").glob("*.ipynb")):
         files.append(File.generated(config, f"examples/{nb.name}", abs_src_path=str(nb)))
+    for name, draw in FIGURES.items():
+        files.append(File.generated(config, f"assets/generated/{name}.png", content=draw()))
     return files
 
 

@@ -6,7 +6,10 @@
   of `jaxtruck paper --quick` with the linear tyre and with `--tyres mf`;
 - `docs/data/plan-ic.json`, `plan-ot.json`: written by `jaxtruck plan --summary FILE` (the
   planner against the rule on the increasing curve and on the overtake);
-- `docs/data/bench-planning.json`: written by `python benchmarks/bench_planning.py --out FILE`.
+- `docs/data/bench-planning.json`: written by `python benchmarks/bench_planning.py --out FILE`;
+- `docs/data/bench-env.json`: written by `python benchmarks/bench_env.py --out FILE`;
+- `docs/data/learn-apg.json`: written by `jaxtruck learn --summary FILE`;
+- `docs/data/learn-compare.json`: written by `python benchmarks/learn_compare.py --out FILE`.
 
 Each table says which file and which command its numbers come from. The site's build hook
 (`docs/hooks.py`) puts a table where a page has the line `<!-- generated: NAME -->`;
@@ -29,6 +32,9 @@ PAPER_QUICK_MF = DATA / "paper-report-quick-mf.json"
 PLAN_IC = DATA / "plan-ic.json"
 PLAN_OT = DATA / "plan-ot.json"
 BENCH_PLANNING = DATA / "bench-planning.json"
+BENCH_ENV = DATA / "bench-env.json"
+LEARN_APG = DATA / "learn-apg.json"
+LEARN_COMPARE = DATA / "learn-compare.json"
 
 
 @cache
@@ -186,6 +192,66 @@ def plan_realtime() -> str:
     return "\n".join([_table(head, rows), "",
                       f"*{m['processor']}, {m['cpu_count']} cores, {m['devices']} device(s), "
                       f"{m['dtype']}.*", _source(BENCH_PLANNING, m["command"], m["date"])])
+
+
+def env_throughput() -> str:
+    """Batched environment steps per second, with and without the gradient."""
+    d = _load(BENCH_ENV)
+    rows = [[str(r["trucks"]), str(r["devices"]), _g(r["compile_s"]["forward"], 3),
+             _g(r["compile_s"]["gradient"], 3), _g(r["steps_per_s"], 3),
+             _g(r["steps_per_s_with_gradient"], 3), _g(r["gradient_over_forward"], 3)]
+            for r in d["sizes"].values()]
+    head = ["trucks", "devices", "compile [s]", "compile, gradient [s]", "truck steps / s",
+            "with gradient", "gradient / forward"]
+    m = d["machine"]
+    return "\n".join([_table(head, rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}; "
+                      f"a step of {d['env']['dt']:g} s is {d['env']['substeps']} RK4 steps; the "
+                      f"gradient in passes of at most "
+                      f"{max(r.get('grad_chunk', r['trucks']) for r in d['sizes'].values())} "
+                      f"trucks.*",
+                      _source(BENCH_ENV, m["command"], m["date"])])
+
+
+def learn_apg() -> str:
+    """The policy learned by gradient, evaluated before, during and after training."""
+    d = _load(LEARN_APG)
+    c = d["curve"]
+    rows = [[_g(c["env_steps"][i], 3), _g(c["wall_s"][i], 3), _g(c["return"][i], 3),
+             _g(100 * c["completed"][i], 3), _g(100 * c["lane_exceeded"][i], 3),
+             _g(100 * c["ltr_exceeded"][i], 3), _g(100 * c["roll_exceeded"][i], 3)]
+            for i in range(len(c["env_steps"]))]
+    head = ["env steps", "wall [s]", "return", "completed [%]", "lane exceeded [%]",
+            "LTR exceeded [%]", "roll exceeded [%]"]
+    s = d["sizes"]
+    text = (f"{d['scenario']}, {', '.join(d['randomise'])} drawn per episode within "
+            f"{100 * d['eps']:g} %; {s['trucks']} trucks x {s['horizon']} steps a window, "
+            f"{s['iterations']} iterations, evaluated on {s['eval_trucks']} trucks of a fixed "
+            f"draw; {_g(d['timings_s']['training'], 3)} s in all (compilation included).")
+    return "\n".join([text, "", _table(head, rows), "",
+                      _source(LEARN_APG, _without_paths(d["machine"]["command"]),
+                              d["machine"]["date"])])
+
+
+def learn_compare() -> str:
+    """APG against PPO on the same budget: the first and the last evaluation, wall time."""
+    d = _load(LEARN_COMPARE)
+    rows = []
+    for m, name in (("apg", "APG (jaxtruck.env.train_apg)"), ("ppo", "PPO (rejax)")):
+        c = d[m]["curve"]
+        for i, when in ((0, "start"), (int(max(range(len(c["return"])),
+                                             key=lambda k: c["return"][k])), "best"),
+                        (len(c["return"]) - 1, "end")):
+            rows.append([name, when, _g(c["env_steps"][i], 3), _g(c["return"][i], 3),
+                         _g(100 * c["completed"][i], 3), _g(100 * c["lane_exceeded"][i], 3),
+                         _g(100 * c["ltr_exceeded"][i], 3), _g(100 * c["roll_exceeded"][i], 3)])
+        rows.append([name, "wall time", "", f"{_g(d[m]['wall_s'], 3)} s", "", "", "", ""])
+    head = ["method", "", "env steps", "return", "completed [%]", "lane exceeded [%]",
+            "LTR exceeded [%]", "roll exceeded [%]"]
+    m = d["machine"]
+    return "\n".join([f"A budget of {_g(d['budget'], 3)} environment steps each, "
+                      f"{d['trucks']} trucks at a time.", "", _table(head, rows), "",
+                      _source(LEARN_COMPARE, _without_paths(m["command"]), m["date"])])
 
 
 # ------------------------------------------------------------------ the benchmark suite
@@ -361,6 +427,9 @@ TABLES: dict[str, Callable[[], str]] = {
     "plan-comparison": plan_comparison,
     "plan-comparison-ot": lambda: plan_comparison(PLAN_OT),
     "plan-realtime": plan_realtime,
+    "env-throughput": env_throughput,
+    "learn-apg": learn_apg,
+    "learn-compare": learn_compare,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
     "bench-single-matched": bench_single_matched,

@@ -233,9 +233,10 @@ def test_every_python_block_of_the_docs_parses_or_says_why_not():
 
 # pages whose examples run minutes on 2 cores (measured: paper 489 s, estimation 183 s,
 # uncertainty 164 s, hybrid 147 s, safety 115 s, sensitivities 71 s; planning compiles the
-# reverse-mode ensemble): in the slow suite; the others (about 3 min) in extended
+# reverse-mode ensemble; learning compiles the environment three times, as test_env.py
+# does): in the slow suite; the others (about 3 min) in extended
 SLOW_PAGES = {"guide/paper", "guide/estimation", "guide/uncertainty", "guide/safety",
-              "guide/planning", "guide/hybrid", "guide/sensitivities"}
+              "guide/planning", "guide/hybrid", "guide/sensitivities", "guide/learning"}
 
 
 def _page_id(page: Path) -> str:

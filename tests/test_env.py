@@ -81,6 +81,7 @@ def test_observation_names_units_and_values_at_the_start(start):
         assert o[f"curvature_{d:g}m"] == pytest.approx((s0 + d - 50.0) / 200 / 35, rel=1e-3)
 
 
+@pytest.mark.extended
 def test_return_gradients_in_the_actions_and_the_truck_match_central_differences(in_curve):
     st, _ = in_curve
 
@@ -133,19 +134,30 @@ def test_vmap_over_parameter_sets_changes_the_reward_by_its_weights(in_curve):
     np.testing.assert_allclose(np.diff(np.asarray(r)), [-0.5, -0.5], rtol=1e-9)
 
 
-@pytest.mark.extended
-def test_episode_completes_and_autoreset_starts_the_next_without_breaking_gradients(
-        start, in_curve):
+@pytest.fixture(scope="module")
+def at_the_end(in_curve):
+    """The run from 12 s to the route's end with zero actions, and a state whose next step
+    completes the route."""
     st, r, d, _ = drive(ENV, in_curve[0], jnp.zeros((120, 2)), P)
+    return st, r, d, eqx.tree_at(lambda s: s.done, st, jnp.asarray(False))
+
+
+@pytest.mark.extended
+def test_episode_completes_and_autoreset_starts_the_next(start, at_the_end):
+    st, r, d, end = at_the_end
     k = int(np.argmax(np.asarray(d)))
     assert np.asarray(d)[k] and k < 119 and float(st.s) >= ENV.route_end
     assert np.all(np.asarray(r)[k + 1:] == 0.0)  # a done state stays as it is
-    end = eqx.tree_at(lambda s: s.done, st, jnp.asarray(False))  # its next step completes
     auto = AutoReset(ENV)
     obs, nxt, _, done, info = jax.jit(auto.step)(KEY, end, jnp.zeros(2), P)
     assert bool(done) and bool(info["complete"]) and int(nxt.steps) == 0
     np.testing.assert_allclose(np.asarray(obs), np.asarray(start[0]))
     assert np.asarray(info["final_obs"])[OBS_NAMES.index("progress")] >= 1.0
+
+
+@pytest.mark.slow
+def test_gradients_pass_an_autoreset(at_the_end):
+    end, auto = at_the_end[3], AutoReset(ENV)
 
     def total(a):  # the first step ends the episode, the next two run in the next one
         def body(s, ai):
@@ -184,6 +196,7 @@ def test_a_failing_truck_is_marked_and_leaves_the_rest_of_the_batch_alone(in_cur
     assert bool(np.asarray(dd)[k]) and float(end.s) < ENV.route_end and float(rr[k]) < -50
 
 
+@pytest.mark.extended
 def test_a_second_call_with_the_same_shapes_does_not_compile(start, caplog):
     step = jax.jit(ENV.step)
     step(KEY, start[1], jnp.zeros(2), P)
@@ -209,6 +222,7 @@ def test_bad_settings_are_one_line_errors_naming_the_setting():
         TruckEnv(randomise="uniform")
 
 
+@pytest.mark.extended
 def test_gymnasium_checker_passes_and_the_ids_are_registered():
     gym = pytest.importorskip("gymnasium")
     from gymnasium.utils.env_checker import check_env
@@ -223,15 +237,15 @@ def test_gymnasium_checker_passes_and_the_ids_are_registered():
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
     assert frame.std() > 0  # a picture, not a blank
-    vec = gym.make_vec("jaxtruck/Overtake-v0", num_envs=4,
+    assert "jaxtruck/Overtake-v0" in gym.registry
+    vec = gym.make_vec("jaxtruck/IncreasingCurve-v0", num_envs=4,
                        vectorization_mode="vector_entry_point")
     o, _ = vec.reset(seed=0)
     o, r, te, tr, info = vec.step(np.zeros((4, 2)))
     assert o.shape == (4, len(OBS_NAMES)) and r.shape == (4,) and te.dtype == bool
-    # the vectorised form agrees with the single one (same seeds draw nothing: no randomising)
-    single = gym.make("jaxtruck/Overtake-v0")
-    s0, _ = single.reset(seed=0)
-    s1, sr, *_ = single.step(np.zeros(2))
+    # the vectorised form agrees with the single one (nothing is randomised)
+    env.reset(seed=0)
+    s1, sr, *_ = env.step(np.zeros(2))
     np.testing.assert_allclose(o[0], s1, rtol=1e-10)
     assert r[0] == pytest.approx(sr, rel=1e-10)
 
@@ -273,3 +287,36 @@ def test_float32_with_the_magic_formula_tyre_runs_and_moves():
     s = float(out.stdout.strip().splitlines()[-1])
     # 3 s at the entry speed of 65 km/h from the tractor's CoG, 20 + 1.9 m along the path
     assert s == pytest.approx(21.9 + 3 * 65 / 3.6, abs=1.0)
+
+
+def test_learn_cli_rejects_bad_input_with_the_unit(capsys):
+    from jaxtruck.cli import main
+
+    assert main(["learn", "--trucks", "0"]) == 2
+    assert "--trucks must be >= 1" in capsys.readouterr().err
+    assert main(["learn", "--eps", "1.5"]) == 2
+    assert "(a fraction)" in capsys.readouterr().err
+    assert main(["learn", "--randomise", "trailer.mass"]) == 2
+    assert "trailer.mass" in capsys.readouterr().err
+    assert main(["learn", "--scenario", "ramp-steer"]) == 2
+
+
+@pytest.mark.slow
+def test_learn_cli_quick_writes_its_curve_figure_and_policy(tmp_path, capsys):
+    import json
+
+    from jaxtruck.cli import main
+    from jaxtruck.env import MLPPolicy
+
+    summary, pol = tmp_path / "learn.json", tmp_path / "policy.eqx"
+    assert main(["learn", "--quick", "--iterations", "4", "--evaluate-every", "2",
+                 "--summary", str(summary), "--plot", str(tmp_path / "fig"),
+                 "--policy", str(pol)]) == 0
+    assert "env steps   return" in capsys.readouterr().out
+    s = json.loads(summary.read_text())
+    assert s["curve"]["env_steps"] == [0, 160, 320] and s["sizes"]["trucks"] == 8
+    assert s["machine"]["command"].startswith("jaxtruck learn")
+    assert (tmp_path / "fig" / "learning-curve.png").stat().st_size > 1000
+    env = TruckEnv("increasing-curve")
+    back = eqx.tree_deserialise_leaves(pol, MLPPolicy(env, KEY))
+    assert float(jnp.abs(back.mlp.layers[-1].weight).max()) > 0  # trained, not the zero start

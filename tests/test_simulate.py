@@ -78,6 +78,7 @@ def test_jacfwd_matches_central_differences():
         np.testing.assert_allclose(np.asarray(leaf) / scale, fd / scale, atol=1e-6)
 
 
+@pytest.mark.extended  # (67 s; the vector field's jit, vmap and grad stay in the default run)
 def test_jit_vmap_grad_on_simulate():
     p = TruckParams.nominal()
     sc = jt.ramp_steer(duration=1.0, dt_save=0.1)

@@ -23,6 +23,7 @@ from . import (
     _common,
     _fit,
     _interrupt,
+    _learn,
     _make_data,
     _paper,
     _params,
@@ -34,8 +35,8 @@ from . import (
 )
 
 
-COMMANDS = (_paper, _simulate, _sensitivity, _predict, _warn, _plan, _make_data, _fit, _bench,
-            _params)
+COMMANDS = (_paper, _simulate, _sensitivity, _predict, _warn, _plan, _learn, _make_data, _fit,
+            _bench, _params)
 SHARDED = ("predict", "warn", "plan", "paper")  # commands that split samples over host devices
 
 DESCRIPTION = (

@@ -19,6 +19,13 @@ from ._env import (
     TruckEnv as TruckEnv,
     obs_names as obs_names,
 )
+from ._learn import (
+    SCALES as SCALES,
+    MLPPolicy as MLPPolicy,
+    evaluate as evaluate,
+    obs_scales as obs_scales,
+    train_apg as train_apg,
+)
 
 
 try:  # the `rl` extra

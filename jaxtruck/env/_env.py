@@ -93,7 +93,7 @@ class Rewards(eqx.Module):
     progress: jax.Array = eqx.field(converter=_f, default=1.0)
     roll: jax.Array = eqx.field(converter=_f, default=10.0)
     ltr: jax.Array = eqx.field(converter=_f, default=10.0)
-    lane: jax.Array = eqx.field(converter=_f, default=10.0)
+    lane: jax.Array = eqx.field(converter=_f, default=1.0)
     lift: jax.Array = eqx.field(converter=_f, default=1.0)
     action: jax.Array = eqx.field(converter=_f, default=0.01)
     failure: jax.Array = eqx.field(converter=_f, default=100.0)
@@ -215,9 +215,9 @@ class TruckEnv(eqx.Module):
     v_stall: float = eqx.field(static=True)
     route_end: float = eqx.field(static=True)
 
-    def __init__(self, scenario="increasing-curve", *, model=None, tyres=None, dt=0.1,
-                 dt_sim=0.01, solve=None, randomise=None, preview=PREVIEW, assist=True,
-                 max_steps=None, roll_failure=math.radians(12.0), v_stall=1.0):
+    def __init__(self, scenario: str | Scenario = "increasing-curve", *, model=None,
+                 tyres=None, dt=0.1, dt_sim=0.01, solve=None, randomise=None, preview=PREVIEW,
+                 assist=True, max_steps=None, roll_failure=math.radians(12.0), v_stall=1.0):
         self.scenario = _scenario(scenario)
         if model is not None and tyres is not None:
             raise InputError("TruckEnv: give model or tyres, not both")

@@ -12,6 +12,7 @@ from ._animate import (
     plan_view as plan_view,
     plan_view_rgb as plan_view_rgb,
 )
+from ._learning import plot_learning_curves as plot_learning_curves
 from ._planning import (
     plan_figures as plan_figures,
     plot_plan_risk as plot_plan_risk,
