@@ -2,7 +2,8 @@
 `jaxtruck.env.train_apg` (analytic policy gradients through the simulator) and rejax's PPO
 (through gymnax's functional API, over an adapter of `TruckEnv`), both on the increasing curve
 with the trailer's mass, CoG height and cornering stiffness drawn per episode within 15 %, both
-evaluated by `jaxtruck.env.evaluate` on the same trucks, in float32.
+evaluated by `jaxtruck.env.evaluate` on 64 trucks of a fixed draw (APG on `train_apg`'s own
+draw, PPO on another of the same distribution), in float32.
 
     pip install -e ".[ppo]"                 # rejax (flax, distrax, gymnax)
     python benchmarks/learn_compare.py [--budget 384000] [--quick] [--out FILE.json]
@@ -113,18 +114,14 @@ class TruckGymnax(environment.Environment):
         return self.env.num_actions
 
 
-def _row(ev):
-    return {k: float(v) for k, v in ev.items()}
-
-
 def run_apg(env, params, eval_key):
+    del eval_key  # (train_apg evaluates on its own fixed draw of the seed)
     iterations = max(1, args.budget // (args.trucks * args.horizon))
     t0 = time.perf_counter()
     _, hist = train_apg(env, params, key=jax.random.key(args.seed), iterations=iterations,
                         trucks=args.trucks, horizon=args.horizon,
                         evaluate_every=max(1, iterations // args.evaluations),
                         eval_trucks=64, log=lambda s: print(s, file=sys.stderr))
-    # (train_apg evaluates on its own fixed draw; the final policy is evaluated below too)
     return {k: v.tolist() for k, v in hist.items()}, time.perf_counter() - t0
 
 

@@ -187,7 +187,7 @@ def test_a_failing_truck_is_marked_and_leaves_the_rest_of_the_batch_alone(in_cur
     assert list(np.asarray(info["failed"])) == [False, True, False] and bool(d[1])
     assert np.all(np.isfinite(np.asarray(s1.x[1])))  # the last good state is kept
     assert float(r[1]) < -50  # the failure's penalty
-    _, one, r0, _, _ = jax.jit(ENV.step)(KEY, st, acts[0], P)
+    _, one, _, _, _ = jax.jit(ENV.step)(KEY, st, acts[0], P)
     np.testing.assert_allclose(np.asarray(s1.x)[[0, 2]], np.asarray(one.x)[None].repeat(2, 0),
                                rtol=1e-12, atol=1e-15)
     # full steering: the truck leaves the road or rolls over, and the episode fails

@@ -48,7 +48,7 @@ def register(sub):
 def run(args) -> int:
     import jax
 
-    from ..env import TruckEnv, train_apg
+    from ..env import EnvParams, TruckEnv, train_apg
     from ..io import atomic_write
     from ..uncertainty import Uniform
 
@@ -64,8 +64,6 @@ def run(args) -> int:
         args.randomise not in ("", "none")) else ()
     dist = Uniform.relative(params, names, args.eps) if names else None
     env = TruckEnv(scenario, model=c.model(args, params), randomise=dist)
-    from ..env import EnvParams
-
     print(f"{scenario.name}: {args.method} on {sizes['trucks']} trucks x {sizes['horizon']} "
           f"steps a window, {sizes['iterations']} iterations; randomised "
           f"{', '.join(names) or 'nothing'} (+- {100 * args.eps:g} %)")
