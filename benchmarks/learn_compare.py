@@ -2,12 +2,11 @@
 `jaxtruck.env.train_apg` (analytic policy gradients through the simulator) and rejax's PPO
 (through gymnax's functional API, over an adapter of `TruckEnv`), both on the increasing curve
 with the trailer's mass, CoG height and cornering stiffness drawn per episode within 15 %, both
-evaluated by `jaxtruck.env.evaluate` on 64 trucks of a fixed draw (APG on `train_apg`'s own
-draw, PPO on another of the same distribution), in float32.
+evaluated by `jaxtruck.env.evaluate` on the same 64 trucks (one fixed draw), in float32.
 
     pip install -e ".[ppo]"                 # rejax (flax, distrax, gymnax)
-    python benchmarks/learn_compare.py [--budget 384000] [--quick] [--out FILE.json]
-                                       [--plot DIR]
+    python benchmarks/learn_compare.py [--budget 384000] [--quick] [--methods apg,ppo]
+                                       [--out FILE.json] [--plot DIR]
 
 Prints one JSON object (and writes it to --out): per method the learning curve (return,
 completed, exceedances against environment steps and wall time) and the wall time in all.
@@ -27,6 +26,7 @@ ap.add_argument("--horizon", type=int, default=20, help="APG's window [steps]")
 ap.add_argument("--evaluations", type=int, default=12)
 ap.add_argument("--quick", action="store_true", help="a budget of 3 200 steps, 8 trucks")
 ap.add_argument("--seed", type=int, default=0)
+ap.add_argument("--methods", default="apg,ppo", help="comma-separated, of apg and ppo")
 ap.add_argument("--out", default=None)
 ap.add_argument("--plot", default=None)
 import _harness  # noqa: E402 (before JAX starts)
@@ -34,6 +34,9 @@ import _harness  # noqa: E402 (before JAX starts)
 
 _harness.add_host_arguments(ap)
 args = ap.parse_args()
+METHODS = [m.strip() for m in args.methods.split(",") if m.strip()]
+if not METHODS or set(METHODS) - {"apg", "ppo"}:
+    ap.error(f"--methods {args.methods!r}: a comma-separated list of apg and ppo")
 if args.quick:
     args.budget, args.trucks, args.horizon, args.evaluations = 3_200, 8, 10, 2
 _harness.set_host_flags(args, 1)
@@ -115,13 +118,12 @@ class TruckGymnax(environment.Environment):
 
 
 def run_apg(env, params, eval_key):
-    del eval_key  # (train_apg evaluates on its own fixed draw of the seed)
     iterations = max(1, args.budget // (args.trucks * args.horizon))
     t0 = time.perf_counter()
     _, hist = train_apg(env, params, key=jax.random.key(args.seed), iterations=iterations,
                         trucks=args.trucks, horizon=args.horizon,
                         evaluate_every=max(1, iterations // args.evaluations),
-                        eval_trucks=64, log=lambda s: print(s, file=sys.stderr))
+                        eval_trucks=64, eval_key=eval_key, log=lambda s: print(s, file=sys.stderr))
     return {k: v.tolist() for k, v in hist.items()}, time.perf_counter() - t0
 
 
@@ -156,11 +158,14 @@ def main():
     p0 = jt.TruckParams.nominal()
     env = TruckEnv("increasing-curve", randomise=Uniform.relative(p0, RANDOMISED, 0.15))
     params = env.default_params
-    eval_key = jax.random.key(12345)
+    eval_key = jax.random.key(12345)  # (one draw of evaluation trucks for both methods)
     out = {"machine": machine(), "task": {"scenario": "increasing-curve",
                                           "randomised": RANDOMISED, "eps": 0.15},
-           "budget": args.budget, "trucks": args.trucks, "horizon": args.horizon}
+           "budget": args.budget, "trucks": args.trucks, "horizon": args.horizon,
+           "evaluation": {"trucks": 64, "key": 12345, "same_for_both": True}}
     for name, fn in (("apg", run_apg), ("ppo", run_ppo)):
+        if name not in METHODS:
+            continue
         curve, wall = fn(env, params, eval_key)
         out[name] = {"curve": curve, "wall_s": wall}
         print(f"[learn_compare] {name}: return {curve['return'][0]:.1f} -> "
@@ -169,7 +174,7 @@ def main():
     if args.plot:
         from jaxtruck.plotting import plot_learning_curves, save_figures
 
-        fig = plot_learning_curves({m: out[m]["curve"] for m in ("apg", "ppo")},
+        fig = plot_learning_curves({m: out[m]["curve"] for m in METHODS},
                                    title="increasing curve, randomised trailers")
         save_figures({"learning-apg-ppo": fig}, args.plot)
 

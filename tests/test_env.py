@@ -320,3 +320,29 @@ def test_learn_cli_quick_writes_its_curve_figure_and_policy(tmp_path, capsys):
     env = TruckEnv("increasing-curve")
     back = eqx.tree_deserialise_leaves(pol, MLPPolicy(env, KEY))
     assert float(jnp.abs(back.mlp.layers[-1].weight).max()) > 0  # trained, not the zero start
+
+
+@pytest.mark.slow
+def test_ppo_baseline_quick_learns_on_the_environment(tmp_path):
+    """`benchmarks/learn_compare.py --quick --methods ppo` (the `ppo` extra): rejax's PPO
+    trains through the gymnax adapter for the whole budget and is evaluated at its start, its
+    middle and its end on the fixed draw; its curve is in the JSON."""
+    pytest.importorskip("rejax")
+    import json
+    from pathlib import Path
+
+    out = tmp_path / "ppo.json"
+    script = Path(__file__).parents[1] / "benchmarks" / "learn_compare.py"
+    subprocess.run([sys.executable, str(script), "--quick", "--methods", "ppo", "--out",
+                    str(out), "--plot", str(tmp_path / "fig")], check=True, timeout=900,
+                   capture_output=True)
+    r = json.loads(out.read_text())
+    assert "apg" not in r and r["machine"]["dtype"] == "float32"
+    c = r["ppo"]["curve"]
+    assert c["env_steps"] == [0, 1600, 3200] and r["budget"] == 3200
+    assert np.all(np.isfinite(c["return"]))
+    for k in ("completed", "roll_exceeded", "ltr_exceeded", "lane_exceeded"):
+        assert all(0.0 <= v <= 1.0 for v in c[k]), k
+    assert (tmp_path / "fig" / "learning-apg-ppo.png").stat().st_size > 1000
+    # the start's policy is random, not trained: the evaluations differ
+    assert c["return"][0] != c["return"][-1]

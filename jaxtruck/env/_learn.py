@@ -12,7 +12,7 @@ import numpy as np
 import optax
 
 from .._errors import InputError
-from ._env import OBS_UNITS, AutoReset, EnvParams, TruckEnv
+from ._env import OBS_UNITS, AutoReset, EnvParams, TruckEnv, _tree_where
 
 
 SCALES = {"m": 1.0, "rad": 0.1, "m/s": 10.0, "rad/s": 0.3, "-": 0.5, "1/m": 0.03}
@@ -109,10 +109,8 @@ def _spread(env, params, carry, key):
         obs2, st2, _, _, _ = jax.vmap(auto.step, in_axes=(0, 0, 0, None))(
             jax.random.split(jax.random.fold_in(key, i), n), st,
             jnp.zeros((n, env.num_actions), obs.dtype), params)
-        keep = i < until
-        st = jax.tree.map(lambda a, b: jnp.where(keep.reshape((n,) + (1,) * (a.ndim - 1)),
-                                                 a, b), st2, st)
-        return (jnp.where(keep[:, None], obs2, obs), st), None
+        obs, st = jax.vmap(_tree_where)(i < until, (obs2, st2), (obs, st))
+        return (obs, st), None
 
     (obs, st), _ = jax.lax.scan(body, (carry.obs, carry.state), jnp.arange(env.max_steps))
     return _Carry(obs, st)
@@ -131,15 +129,17 @@ def _apg_step(policy, opt_state, env, params, carry, key, horizon, optim):
 
 def train_apg(env: TruckEnv, params: EnvParams, *, key, iterations: int = 200,
               trucks: int = 64, horizon: int = 20, learning_rate: float = 1e-3,
-              evaluate_every: int = 20, eval_trucks: int = 64, width: int = 64,
-              log: Callable[[str], None] | None = None):
+              evaluate_every: int = 20, eval_trucks: int = 64, eval_key=None,
+              width: int = 64, log: Callable[[str], None] | None = None):
     """Train an `MLPPolicy` by analytic policy gradients: each iteration rolls `trucks`
     randomised trucks (auto-reset, so each carries on where the last window ended) `horizon`
     steps under the policy, and takes one Adam step (gradient norm clipped to 1) on minus the
     mean summed reward, differentiated through the environment. Before the first window each
     truck drives a random part of an episode with the zero action, so that a batch's windows
     meet the whole route rather than all the same stretch of it. Every `evaluate_every`
-    iterations (and at the end) `evaluate` on `eval_trucks` trucks of a fixed draw.
+    iterations (and at the end) `evaluate` on `eval_trucks` trucks of a fixed draw: the draw
+    of `eval_key`, or of a key split from `key` if it is None (give the same `eval_key` to
+    compare two methods on the same trucks).
     Returns (policy, history): history a dict of arrays over the evaluations (`env_steps`,
     `wall_s`, and `evaluate`'s entries)."""
     for name, v in (("iterations", iterations), ("trucks", trucks), ("horizon", horizon),
@@ -147,6 +147,7 @@ def train_apg(env: TruckEnv, params: EnvParams, *, key, iterations: int = 200,
         if not (isinstance(v, int) and v >= 1):
             raise InputError(f"train_apg: {name} = {v!r} must be an integer >= 1")
     k_init, k_reset, k_eval, key = jax.random.split(key, 4)
+    k_eval = k_eval if eval_key is None else eval_key
     policy = MLPPolicy(env, k_init, width=width)
     optim = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate))
     opt_state = optim.init(eqx.filter(policy, eqx.is_array))
