@@ -9,7 +9,8 @@
 - `docs/data/bench-planning.json`: written by `python benchmarks/bench_planning.py --out FILE`;
 - `docs/data/bench-env.json`: written by `python benchmarks/bench_env.py --out FILE`;
 - `docs/data/learn-apg.json`: written by `jaxtruck learn --summary FILE`;
-- `docs/data/learn-compare.json`: written by `python benchmarks/learn_compare.py --out FILE`.
+- `docs/data/learn-compare.json`: written by `python benchmarks/learn_compare.py --out FILE`;
+- `docs/data/bench-stages.json`: written by `python benchmarks/bench_stages.py --out FILE`.
 
 Each table says which file and which command its numbers come from. The site's build hook
 (`docs/hooks.py`) puts a table where a page has the line `<!-- generated: NAME -->`;
@@ -35,6 +36,7 @@ BENCH_PLANNING = DATA / "bench-planning.json"
 BENCH_ENV = DATA / "bench-env.json"
 LEARN_APG = DATA / "learn-apg.json"
 LEARN_COMPARE = DATA / "learn-compare.json"
+BENCH_STAGES = DATA / "bench-stages.json"
 
 
 @cache
@@ -211,6 +213,27 @@ def env_throughput() -> str:
                       f"{max(r.get('grad_chunk', r['trucks']) for r in d['sizes'].values())} "
                       f"trucks.*",
                       _source(BENCH_ENV, m["command"], m["date"])])
+
+
+def bench_stages() -> str:
+    """The RK4 scan's stages as a loop against the four calls written out."""
+    d = _load(BENCH_STAGES)
+    c = d["cases"]
+    cases = [(f"window, N = {_g(int(n), 3)}", r) for n, r in c["window"].items()]
+    cases += [("six sensitivities (jacfwd)", c["sensitivities"]),
+              (f"environment, {d['env_trucks']} trucks x 10 steps", c["environment"]["forward"]),
+              ("environment, its gradient", c["environment"]["gradient"])]
+    rows = [[name, _g(r["unrolled"]["compile_s"], 3), _g(r["loop"]["compile_s"], 3),
+             _ms(r["unrolled"]["median_s"]), _ms(r["loop"]["median_s"]),
+             _g(r["loop_over_unrolled"]["run"], 3), _g(r["max_state_difference"], 2)]
+            for name, r in cases]
+    head = ["case", "compile, written out [s]", "compile, loop [s]", "run, written out [ms]",
+            "run, loop [ms]", "run: loop / written out", "largest state difference"]
+    m = d["machine"]
+    return "\n".join([_table(head, rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}, "
+                      f"{m['devices']} host devices; run times are medians of interleaved "
+                      f"calls.*", _source(BENCH_STAGES, m["command"], m["date"])])
 
 
 def learn_apg() -> str:
@@ -430,6 +453,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "env-throughput": env_throughput,
     "learn-apg": learn_apg,
     "learn-compare": learn_compare,
+    "bench-stages": bench_stages,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
     "bench-single-matched": bench_single_matched,

@@ -129,3 +129,38 @@ def test_scan_grid_check_allows_float32_rounding_only():
     off[60] += 0.025  # half a step
     with pytest.raises(ValueError, match="step grid"):
         check_fixed_steps(off.astype(np.float32), 0.05, 100)
+
+
+@pytest.mark.parametrize("scan_stages", [False, True])
+def test_rk4_scan_step_is_the_taylor_polynomial_with_either_stage_form(scan_stages):
+    """`rk4_scan` on y' = lambda y, stages written out or as a loop: each step multiplies by
+    the stability polynomial 1 + z + z^2/2 + z^3/6 + z^4/24 (z = h lambda)."""
+    from jaxtruck.sim._solvers import rk4_scan
+
+    lam, h = jnp.array([-1.7, 0.4]), 0.3
+    ys = rk4_scan(lambda t, y, a: a * y, jnp.ones(2), 0.0, h, 3, lam, scan_stages=scan_stages)
+    z = np.asarray(h * lam)
+    r = 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+    np.testing.assert_allclose(ys, r[None] ** np.arange(4)[:, None], rtol=1e-14)
+
+
+def test_stage_loop_equals_diffrax_rk4_on_the_truck_with_its_gradient():
+    """`SolveConfig(scan_stages=True)`: the truck's states equal Diffrax's RK4 loop on the
+    step grid, and the reverse-mode gradient of the final roll equals the written-out
+    stages'."""
+    p, sc = jt.TruckParams.nominal(), _ramp(0.5)
+    ts = np.linspace(0.0, 0.5, 11)
+    m = jt.TractorSemitrailer()
+    loop = jt.simulate(m, sc, p, ts=ts, dt0=0.05, outputs=False, **FIXED)
+
+    def final(izz, scan_stages):
+        return jt.simulate(m, sc, p.set("trailer.Izz", izz), ts=ts, outputs=False,
+                           validate=False, solve=jt.SolveConfig(
+                               solver=jt.RK4(), dt0=0.05, fixed_steps=10,
+                               scan_stages=scan_stages)).x
+
+    izz = jnp.asarray(float(p.trailer.Izz))
+    np.testing.assert_allclose(final(izz, True), loop.x, rtol=1e-12, atol=1e-12)
+    g = [jax.grad(lambda v, s=s: final(v, s)[-1, 12])(izz) for s in (True, False)]
+    np.testing.assert_allclose(g[0], g[1], rtol=1e-10)
+    assert float(g[0]) != 0.0

@@ -20,7 +20,7 @@ from .._errors import InputError
 from .._types import AnyArray, Float
 from ..model import I_VX, SL_ANGLES, ParameterError, TractorSemitrailer, TruckParams
 from ..model._tyre_choice import tyre_model
-from ..safety import Limits
+from ..safety import Limits, lane_ratios
 from ..sim import (
     RK4,
     AbstractController,
@@ -143,13 +143,20 @@ class Assisted(AbstractController):
         return jnp.zeros(3, x0.dtype)
 
     def __call__(self, t, x, z, params):
+        u, rates, _ = self.drive(x, z, params)
+        return u, rates
+
+    def drive(self, x, z, params):
+        """(inputs, controller-state rates, the follower's target speed [m/s] at the
+        reference point): the call's outputs and the target, from one path projection."""
         f, b = self.follower, self.bounds
         delta, integral, dv = z[0], z[1], z[2]
         a = jnp.clip(self.action, -1.0, 1.0).astype(x.dtype)
         px, py, wheelbase = f.reference_point(x, params)
         delta_cmd, s, _ = f.pursuit.command(f.path, px, py, x[SL_ANGLES][2], x[I_VX], wheelbase)
+        target = f.speed(s)
         if self.assist:
-            rate, base = f.pursuit.actuator(delta, delta_cmd), f.speed(s)
+            rate, base = f.pursuit.actuator(delta, delta_cmd), target
         else:
             rate, base = jnp.zeros_like(delta), self.v_entry.astype(x.dtype)
         rate = rate + b.steer_rate * a[0]
@@ -159,7 +166,7 @@ class Assisted(AbstractController):
         kappa, dI = f.pi(jnp.maximum(base + dv, 0.0) - x[I_VX], integral)
         ddv = jnp.where(a[1] > 0, b.accel, b.decel) * a[1]
         u = jnp.stack([delta, kappa, kappa]).astype(x.dtype)
-        return u, jnp.stack([rate, dI, ddv]).astype(x.dtype)
+        return u, jnp.stack([rate, dI, ddv]).astype(x.dtype), target
 
 
 def _scenario(scenario) -> Scenario:
@@ -196,7 +203,8 @@ class TruckEnv(eqx.Module):
     - Observation: `obs_names(preview)` in SI units (`OBS_UNITS`).
     - Reward: `Rewards`. Physics: the model `model` (default the linear tyre; `tyres` names
       another, as `jaxtruck --tyres` does), integrated by `simulate` with `solve` (default
-      fixed-step RK4 of `dt_sim` = 0.01 s). With `randomise` (a distribution, e.g.
+      fixed-step RK4 of `dt_sim` = 0.01 s, its stages as a loop: `SolveConfig.scan_stages`).
+      With `randomise` (a distribution, e.g.
       `Uniform.relative(...)` or a fit's `FitResult.distribution()`) each `reset` draws the
       episode's truck: `params.truck` moved by the draw's offset from the distribution's
       nominal values (so the draw is the distribution's own when `params.truck` is its
@@ -231,8 +239,10 @@ class TruckEnv(eqx.Module):
         if solve is None and not (n_sub >= 1 and abs(n_sub * dt_sim - dt) < 1e-9 * dt):
             raise ParameterError(f"TruckEnv: dt = {dt} [s] must be a whole number of dt_sim = "
                                  f"{dt_sim} [s] steps")
-        self.solve = (SolveConfig(solver=RK4(), dt0=dt / n_sub, fixed_steps=n_sub)
-                      if solve is None else solve)
+        # the stages as a loop: the gradient of a step compiles in half the time, for about
+        # a fifth more run time (`benchmarks/bench_stages.py`)
+        self.solve = (SolveConfig(solver=RK4(), dt0=dt / n_sub, fixed_steps=n_sub,
+                                  scan_stages=True) if solve is None else solve)
         if randomise is not None and not isinstance(randomise, AbstractDistribution):
             raise InputError(f"TruckEnv: randomise must be a distribution, got {randomise!r}")
         self.randomise = randomise
@@ -276,25 +286,24 @@ class TruckEnv(eqx.Module):
         """(observation, indicator ratios `(4,)`, lifted wheels, lane margins `(2,)`, s)."""
         path = self.scenario.path
         assert path is not None
-        u = self._controller(jnp.zeros(2, x.dtype), params)(0.0, x, z, truck)[0]
+        u, _, target = self._controller(jnp.zeros(2, x.dtype), params).drive(x, z, truck)
         out = self.model.outputs(x, u, truck)
         po = path_outputs(path, x, truck)
-        heading = path.heading_at(po.s)
-        d = x[_I["yaw_t"]] - heading
+        # the heading here and the curvature at the preview distances, one traced lookup
+        _, _, heading, kappa = jax.vmap(path.frame)(
+            po.s + jnp.asarray((0.0,) + tuple(self.preview), x.dtype))
+        d = x[_I["yaw_t"]] - heading[0]
         err = jnp.arctan2(jnp.sin(d), jnp.cos(d))
-        follower = self.scenario.controller
-        assert isinstance(follower, PathFollower)
-        ahead = jnp.stack([path.curvature_at(po.s + d) for d in self.preview])
+        ahead = kappa[1:]
         obs = jnp.concatenate([
             po.lateral, jnp.stack([err, x[_I["yaw_t"]] - x[_I["yaw_s"]]]),
             x[jnp.array([_I[n] for n in ("vx", "vy", "yaw_rate_t", "yaw_rate_s", "roll_t",
                                         "roll_s", "roll_rate_t", "roll_rate_s")])],
             out.LTR, po.lane_margin,
-            jnp.stack([z[0], z[2], follower.target_speed(x, truck),
+            jnp.stack([z[0], z[2], target,
                        po.s / self.route_end]), ahead]).astype(x.dtype)
         lim = params.limits
-        width = jnp.stack([truck.tractor.width, truck.trailer.width])
-        lane = 1.0 - po.lane_margin / ((path.lane_width - width) / 2)
+        lane = lane_ratios(po.lane_margin, truck, path.lane_width)
         roll = jnp.abs(x[jnp.array([_I["roll_t"], _I["roll_s"]])])
         ratios = jnp.concatenate([roll / lim.roll, jnp.max(jnp.abs(out.LTR))[None] / lim.ltr,
                                   jnp.max(lane)[None]])

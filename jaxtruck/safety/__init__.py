@@ -29,6 +29,7 @@ from ._indicators import (
     exceedance_events as exceedance_events,
     first_exceedance as first_exceedance,
     indicator_indices as indicator_indices,
+    lane_ratios as lane_ratios,
     level as level,
     oscillations as oscillations,
     severity as severity,

@@ -101,8 +101,16 @@ def unit_lane_ratios(traj: Trajectory, params: TruckParams, lane_width: RealScal
     its value centred in a lane `lane_width` [m] wide); `severity`'s lane column is their
     maximum."""
     assert traj.path is not None
+    return lane_ratios(traj.path.lane_margin, params, lane_width)
+
+
+def lane_ratios(lane_margin: Float[ArrayLike, "*shape 2"], params: TruckParams,
+                lane_width: RealScalar) -> Float[AnyArray, "*shape 2"]:
+    """The lane ratio 1 - m / m0 of the tractor and the semitrailer from their lane margins
+    `m` [m] (`PathOutputs.lane_margin`, the outermost outline corner's distance to the lane
+    edge): 0 centred in a lane `lane_width` [m] wide, 1 at its edge, > 1 outside it."""
     width = jnp.stack([params.tractor.width, params.trailer.width])
-    return 1.0 - traj.path.lane_margin / ((lane_width - width) / 2)
+    return 1.0 - jnp.asarray(lane_margin) / ((lane_width - width) / 2)
 
 
 def first_exceedance(t: Float[ArrayLike, " time"], ratio: Float[ArrayLike, "time ..."]

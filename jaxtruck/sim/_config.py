@@ -37,6 +37,12 @@ class SolveConfig(eqx.Module):
       checkpoint per step); `diffrax.ForwardMode()` for `jax.jacfwd`.
     - `fixed_steps`: with `solver=RK4()` and `dt0`, exactly this many RK4 steps of `dt0` in a
       `lax.scan` (`rk4_scan`) instead of Diffrax's loop; save times must lie on that grid.
+    - `scan_stages`: with `fixed_steps`, the four RK4 stages as a loop over one call of the
+      vector field: XLA compiles the field, and its derivative, once per step instead of
+      four times. Compilation is about 1.5-2.6 times faster and a run 3-41 % slower
+      (`benchmarks/bench_stages.py`), so it pays where compiling dominates (gradients,
+      short runs; the learning environment's default). Default False: the four calls
+      written out.
 
     `SolveConfig(rtol=1e-8, atol=1e-10)`; `config.replace(solver=RK4(), dt0=0.05)` for a
     variant.
@@ -50,6 +56,7 @@ class SolveConfig(eqx.Module):
     max_steps: int = eqx.field(static=True, default=16_384)
     adjoint: dfx.AbstractAdjoint | None = None
     fixed_steps: int | None = eqx.field(static=True, default=None)
+    scan_stages: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         for name, unit in (("rtol", "-"), ("atol", "state units"), ("dt0", "s")):
@@ -99,7 +106,7 @@ class SolveConfig(eqx.Module):
 
 
 FIELDS = ("solver", "rtol", "atol", "stepsize_controller", "dt0", "max_steps", "adjoint",
-          "fixed_steps")
+          "fixed_steps", "scan_stages")
 """The fields of `SolveConfig`, in order."""
 
 

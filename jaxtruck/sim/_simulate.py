@@ -60,14 +60,14 @@ def path_outputs(path: Path, x: State, params: TruckParams) -> PathOutputs:
     yaw = x[SL_ANGLES][2::3]
     x_G = jnp.stack([params.tractor.x_G, params.trailer.x_G])
     hx, hy = kin.hitch_position(x[SL_POS], yaw, x_G)
-    s_t, lat_t = path.project(x[SL_POS][0], x[SL_POS][1])
-    _, lat_s = path.project(x[SL_POS][2], x[SL_POS][3])
-    margins = []
-    for b, unit in enumerate((params.tractor, params.trailer)):
-        cx, cy = kin.outline_corners(hx, hy, yaw[b], unit.x_front, unit.x_rear, unit.width)
-        _, off = jax.vmap(path.project)(cx, cy)
-        margins.append(path.lane_width / 2 - jnp.max(jnp.abs(off)))
-    return PathOutputs(s=s_t, lateral=jnp.stack([lat_t, lat_s]), lane_margin=jnp.stack(margins))
+    corners = [kin.outline_corners(hx, hy, yaw[b], unit.x_front, unit.x_rear, unit.width)
+               for b, unit in enumerate((params.tractor, params.trailer))]
+    # the two CoGs and the eight corners in one projection (one traced search, not four)
+    px = jnp.concatenate([x[SL_POS][0::2], corners[0][0], corners[1][0]])
+    py = jnp.concatenate([x[SL_POS][1::2], corners[0][1], corners[1][1]])
+    s, off = jax.vmap(path.project)(px, py)
+    margins = path.lane_width / 2 - jnp.max(jnp.abs(off[2:].reshape(2, 4)), axis=-1)
+    return PathOutputs(s=s[0], lateral=off[:2], lane_margin=margins)
 
 
 class Trajectory(eqx.Module):
@@ -187,7 +187,8 @@ def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, thro
         # clipped to the last), so they must lie on it
         dt0, fixed_steps = solve.dt0, solve.fixed_steps
         assert dt0 is not None  # (SolveConfig: fixed_steps needs dt0)
-        every = rk4_scan(field, y0, ts[0], dt0, fixed_steps, params)
+        every = rk4_scan(field, y0, ts[0], dt0, fixed_steps, params,
+                         scan_stages=solve.scan_stages)
         k = jnp.clip(jnp.round((ts - ts[0]) / dt0), 0, fixed_steps).astype(jnp.int32)
         # (a non-finite state is reported by `Trajectory.success` and the ensemble status)
         sol_ts, ys, result = ts, every[k], dfx.RESULTS.successful

@@ -43,14 +43,28 @@ class RK4(dfx.AbstractERK):
         return 4
 
 
-def rk4_scan(field, y0, t0, dt, n_steps: int, args):
+# the classical tableau is subdiagonal: stage i reads only stage i - 1, so a loop over the
+# stages carries one slope (checked here, where the coefficients are read)
+assert all(np.all(a[:-1] == 0.0) for a in _rk4_tableau.a_lower)
+_SUB = np.array([0.0] + [float(a[-1]) for a in _rk4_tableau.a_lower])
+_C = np.concatenate([[0.0], _rk4_tableau.c])
+_B = np.asarray(_rk4_tableau.b_sol)
+
+
+def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False):
     """`(n_steps + 1, len(y0))`: y at t0, t0 + dt, ..., t0 + n_steps dt by the same RK4 as
     `RK4`, stepped by `lax.scan` instead of Diffrax's loop (no step-size logic, error estimate
     or dense output to carry): 1.05-1.2x faster in a batch on the 2-core machine
-    (`benchmarks/README.md`). `field(t, y, args)`; `n_steps` is static."""
+    (`benchmarks/README.md`). `field(t, y, args)`; `n_steps` is static.
+
+    `scan_stages`: the four stages as a loop over one traced call of `field` (as Diffrax's
+    Runge-Kutta solvers do), not four calls written out. XLA then compiles the vector field,
+    and its derivative, once instead of four times, and a run is slower (the stages no
+    longer fuse with each other); the states agree to round-off
+    (`benchmarks/bench_stages.py` measures both)."""
     tab = _rk4_tableau  # the same coefficients as the Diffrax solver, by construction
 
-    def step(y, t):
+    def unrolled(y, t):
         ks = [field(t, y, args)]
         for c, a in zip(tab.c, tab.a_lower):
             dy = sum(float(ai) * k for ai, k in zip(a, ks) if ai != 0.0)
@@ -58,6 +72,19 @@ def rk4_scan(field, y0, t0, dt, n_steps: int, args):
         y = y + dt * sum(float(b) * k for b, k in zip(tab.b_sol, ks))
         return y, y
 
+    def looped(y, t):
+        def stage(carry, coef):
+            k_prev, acc = carry
+            a, c, b = coef[0], coef[1], coef[2]
+            k = field(t + c * dt, y + dt * (a * k_prev), args)
+            return (k, acc + b * k), None
+
+        coefs = jnp.asarray(np.stack([_SUB, _C, _B], -1), y.dtype)
+        zero = jnp.zeros_like(y)
+        (_, acc), _ = jax.lax.scan(stage, (zero, zero), coefs)
+        y = y + dt * acc
+        return y, y
+
     times = t0 + dt * jnp.arange(n_steps, dtype=y0.dtype)
-    _, ys = jax.lax.scan(step, y0, times)
+    _, ys = jax.lax.scan(looped if scan_stages else unrolled, y0, times)
     return jnp.concatenate([y0[None], ys])
