@@ -272,8 +272,11 @@ def learn_compare() -> str:
     head = ["method", "", "env steps", "return", "completed [%]", "lane exceeded [%]",
             "LTR exceeded [%]", "roll exceeded [%]"]
     m = d["machine"]
+    ev = d.get("evaluation", {})
+    same = (f"; both evaluated on the same {ev['trucks']} trucks (one fixed draw)"
+            if ev.get("same_for_both") else "")
     return "\n".join([f"A budget of {_g(d['budget'], 3)} environment steps each, "
-                      f"{d['trucks']} trucks at a time.", "", _table(head, rows), "",
+                      f"{d['trucks']} trucks at a time{same}.", "", _table(head, rows), "",
                       _source(LEARN_COMPARE, _without_paths(m["command"]), m["date"])])
 
 
@@ -453,7 +456,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "env-throughput": env_throughput,
     "learn-apg": learn_apg,
     "learn-compare": learn_compare,
-    "bench-stages": bench_stages,
+    "rk4-stages": bench_stages,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
     "bench-single-matched": bench_single_matched,

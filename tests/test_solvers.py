@@ -144,23 +144,15 @@ def test_rk4_scan_step_is_the_taylor_polynomial_with_either_stage_form(scan_stag
     np.testing.assert_allclose(ys, r[None] ** np.arange(4)[:, None], rtol=1e-14)
 
 
-def test_stage_loop_equals_diffrax_rk4_on_the_truck_with_its_gradient():
+def test_stage_loop_equals_diffrax_rk4_on_the_truck():
     """`SolveConfig(scan_stages=True)`: the truck's states equal Diffrax's RK4 loop on the
-    step grid, and the reverse-mode gradient of the final roll equals the written-out
-    stages'."""
+    step grid (the environment's gradients through it are checked against central
+    differences in `test_env.py`)."""
     p, sc = jt.TruckParams.nominal(), _ramp(0.5)
     ts = np.linspace(0.0, 0.5, 11)
     m = jt.TractorSemitrailer()
     loop = jt.simulate(m, sc, p, ts=ts, dt0=0.05, outputs=False, **FIXED)
-
-    def final(izz, scan_stages):
-        return jt.simulate(m, sc, p.set("trailer.Izz", izz), ts=ts, outputs=False,
-                           validate=False, solve=jt.SolveConfig(
-                               solver=jt.RK4(), dt0=0.05, fixed_steps=10,
-                               scan_stages=scan_stages)).x
-
-    izz = jnp.asarray(float(p.trailer.Izz))
-    np.testing.assert_allclose(final(izz, True), loop.x, rtol=1e-12, atol=1e-12)
-    g = [jax.grad(lambda v, s=s: final(v, s)[-1, 12])(izz) for s in (True, False)]
-    np.testing.assert_allclose(g[0], g[1], rtol=1e-10)
-    assert float(g[0]) != 0.0
+    staged = jt.simulate(m, sc, p, ts=ts, outputs=False, solve=jt.SolveConfig(
+        solver=jt.RK4(), dt0=0.05, fixed_steps=10, scan_stages=True))
+    np.testing.assert_allclose(staged.x, loop.x, rtol=1e-12, atol=1e-12)
+    assert float(np.abs(staged.x[-1, 12])) > 1e-6  # (the truck has begun to roll)
