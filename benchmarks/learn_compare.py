@@ -61,6 +61,7 @@ from jaxtruck.uncertainty import Uniform
 
 
 RANDOMISED = ["trailer.m", "trailer.h", "axles.trailer.C_alpha"]
+EVAL_TRUCKS, EVAL_SEED = 64, 12345  # one draw of evaluation trucks for both methods
 
 
 @struct.dataclass
@@ -123,7 +124,8 @@ def run_apg(env, params, eval_key):
     _, hist = train_apg(env, params, key=jax.random.key(args.seed), iterations=iterations,
                         trucks=args.trucks, horizon=args.horizon,
                         evaluate_every=max(1, iterations // args.evaluations),
-                        eval_trucks=64, eval_key=eval_key, log=lambda s: print(s, file=sys.stderr))
+                        eval_trucks=EVAL_TRUCKS, eval_key=eval_key,
+                        log=lambda s: print(s, file=sys.stderr))
     return {k: v.tolist() for k, v in hist.items()}, time.perf_counter() - t0
 
 
@@ -136,7 +138,7 @@ def run_ppo(env, params, eval_key):
     def callback(algo, ts, rng):
         act = algo.make_act(ts)
         return evaluate(env, params, lambda o: act(o.astype(jnp.float32), eval_key), eval_key,
-                        64)
+                        EVAL_TRUCKS)
 
     algo = PPO.create(env=genv, env_params=gparams, total_timesteps=args.budget,
                       eval_freq=freq, num_envs=args.trucks, num_steps=num_steps,
@@ -158,11 +160,11 @@ def main():
     p0 = jt.TruckParams.nominal()
     env = TruckEnv("increasing-curve", randomise=Uniform.relative(p0, RANDOMISED, 0.15))
     params = env.default_params
-    eval_key = jax.random.key(12345)  # (one draw of evaluation trucks for both methods)
+    eval_key = jax.random.key(EVAL_SEED)
     out = {"machine": machine(), "task": {"scenario": "increasing-curve",
                                           "randomised": RANDOMISED, "eps": 0.15},
            "budget": args.budget, "trucks": args.trucks, "horizon": args.horizon,
-           "evaluation": {"trucks": 64, "key": 12345, "same_for_both": True}}
+           "evaluation": {"trucks": EVAL_TRUCKS, "key": EVAL_SEED, "same_for_both": True}}
     for name, fn in (("apg", run_apg), ("ppo", run_ppo)):
         if name not in METHODS:
             continue

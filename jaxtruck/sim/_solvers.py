@@ -79,12 +79,12 @@ def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False
             k = field(t + c * dt, y + dt * (a * k_prev), args)
             return (k, acc + b * k), None
 
-        coefs = jnp.asarray(np.stack([_SUB, _C, _B], -1), y.dtype)
         zero = jnp.zeros_like(y)
         (_, acc), _ = jax.lax.scan(stage, (zero, zero), coefs)
         y = y + dt * acc
         return y, y
 
+    coefs = jnp.asarray(np.stack([_SUB, _C, _B], -1), y0.dtype)  # per stage: a, c, b
     times = t0 + dt * jnp.arange(n_steps, dtype=y0.dtype)
     _, ys = jax.lax.scan(looped if scan_stages else unrolled, y0, times)
     return jnp.concatenate([y0[None], ys])
