@@ -23,18 +23,24 @@ jax.monitoring.register_event_duration_secs_listener(_count)
 
 
 def add_host_arguments(ap) -> None:
-    """The `--ynn-dots` switch every benchmark takes (`set_host_flags`)."""
+    """The `--ynn-dots` and `--fusion-emitters` switches every benchmark takes
+    (`set_host_flags`)."""
     ap.add_argument("--ynn-dots", action="store_true",
                     help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets "
                          "it: jaxtruck.configure_host)")
+    ap.add_argument("--fusion-emitters", action="store_true",
+                    help="keep XLA's MLIR fusion emitters (default off: the earlier emitters, "
+                         "as the CLI sets it: jaxtruck.configure_host)")
 
 
 def set_host_flags(args, devices: int | None = None) -> None:
     """XLA_FLAGS for this process (`jaxtruck._host.host_flags`: `devices` host devices, YNNPACK
-    for dots unless --ynn-dots), before JAX starts its backend (importing it does not)."""
+    for dots unless --ynn-dots, the earlier fusion emitters unless --fusion-emitters), before
+    JAX starts its backend (importing it does not)."""
     from jaxtruck._host import host_flags
 
-    os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=args.ynn_dots)
+    os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=args.ynn_dots,
+                                         fusion_emitters=args.fusion_emitters)
 
 
 def machine() -> dict:

@@ -20,8 +20,9 @@ states of |x - x_ref| / (range of that state in x_ref), against a Dopri8 solve a
 1e-12 (checked against CVODES at 1e-12: `reference_agreement`).
 
 XLA_FLAGS are set here before JAX starts, as `jaxtruck.configure_host` sets them (what XLA_FLAGS
-already sets wins): <devices> host devices (the 1-device cases use the first of them), and XLA's
-YNNPACK fusions for dots off unless --ynn-dots.
+already sets wins): <devices> host devices (the 1-device cases use the first of them), XLA's
+YNNPACK fusions for dots off unless --ynn-dots, and XLA's earlier fusion emitters unless
+--fusion-emitters.
 """
 
 import argparse
@@ -501,6 +502,7 @@ def case_float32():
         cmd = [sys.executable, __file__, "--float32", "--cases", "window_child", "--save", path,
                "--repeats", str(args.repeats), "--devices", str(args.devices)]
         cmd += ["--ynn-dots"] if args.ynn_dots else []
+        cmd += ["--fusion-emitters"] if args.fusion_emitters else []
         proc = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
         if proc.returncode != 0:
             return {"failed": proc.stderr[-2000:]}
@@ -551,10 +553,11 @@ def case_compile_cache():
                           ("cache, warm", {"JAX_COMPILATION_CACHE_DIR": d,
                                            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
                                            "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"})):
-            # one device, the YNNPACK setting of this run
+            # one device, the YNNPACK and emitter settings of this run
             from jaxtruck._host import host_flags
 
-            e = dict(os.environ, XLA_FLAGS=host_flags(ynn_dots=args.ynn_dots, flags=""))
+            e = dict(os.environ, XLA_FLAGS=host_flags(ynn_dots=args.ynn_dots, flags="",
+                                                      fusion_emitters=args.fusion_emitters))
             e.update(env)
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                   env=e)

@@ -18,6 +18,14 @@ Two settings matter for this workload (their effect is measured by the benchmark
   states (no difference at all in the window; `tests/test_host.py` checks 1e-12). The flag
   is experimental in XLA, so it is set only when this jaxlib knows it (an unknown flag
   aborts the process).
+- **XLA's earlier fusion emitters.** `--xla_cpu_use_fusion_emitters=false` has XLA's CPU
+  backend generate its fused loops with the emitters it used before its MLIR fusion
+  emitters. For this model that compiles faster and runs its forward-mode tangents and
+  reverse-mode gradients about twice as fast (six sensitivities by `jax.jacfwd`, the
+  estimation's gradients), at the cost of single forward rollouts; batched forward runs are
+  about even (`python benchmarks/run.py` against the same with `--fusion-emitters`; the
+  design notes give the numbers). Set only when this jaxlib knows the flag, like the one
+  above.
 """
 
 import mmap
@@ -27,6 +35,7 @@ from pathlib import Path
 
 DEVICES_FLAG = "--xla_force_host_platform_device_count"
 YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type"
+EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters"
 
 
 def _jaxlib_knows(flag: str) -> bool:
@@ -56,10 +65,10 @@ def cores() -> int:
 
 
 def host_flags(devices: int | None = None, *, ynn_dots: bool = False,
-               flags: str | None = None) -> str:
+               fusion_emitters: bool = False, flags: str | None = None) -> str:
     """The XLA_FLAGS `configure_host` would set: `flags` (default the environment's) with
-    the device count (`devices` > 1) and the YNNPACK setting added where `flags` does not
-    already name them (what the user set wins)."""
+    the device count (`devices` > 1), the YNNPACK setting and the fusion emitters' added
+    where `flags` does not already name them (what the user set wins)."""
     flags = os.environ.get("XLA_FLAGS", "") if flags is None else flags
     if devices is not None:
         if int(devices) != devices or devices < 1:
@@ -68,16 +77,22 @@ def host_flags(devices: int | None = None, *, ynn_dots: bool = False,
             flags = f"{flags} {DEVICES_FLAG}={int(devices)}"
     if not ynn_dots and YNN_FLAG not in flags and _jaxlib_knows(YNN_FLAG):
         flags = f"{flags} {YNN_FLAG}="
+    if not fusion_emitters and EMITTERS_FLAG not in flags and _jaxlib_knows(EMITTERS_FLAG):
+        flags = f"{flags} {EMITTERS_FLAG}=false"
     return flags.strip()
 
 
-def configure_host(devices: int | None = None, *, ynn_dots: bool = False) -> str:
+def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
+                   fusion_emitters: bool = False) -> str:
     """Set this process's XLA_FLAGS for the CPU backend before JAX starts it.
 
     - `devices`: split the host into this many XLA devices (default: leave the count alone;
       `len(os.sched_getaffinity(0))` is one per core).
     - `ynn_dots`: keep XLA's default of YNNPACK fusions for dots (default False: XLA emits
       the model's small dots itself, faster here; see the module docstring).
+    - `fusion_emitters`: keep XLA's default of its MLIR fusion emitters (default False: the
+      earlier emitters, which compile faster and run derivatives about twice as fast here;
+      see the module docstring).
 
     Flags already in XLA_FLAGS win. Returns the XLA_FLAGS now set. `RuntimeError` if JAX's
     backend has already started (the flags would be ignored silently)."""
@@ -87,5 +102,6 @@ def configure_host(devices: int | None = None, *, ynn_dots: bool = False) -> str
         raise RuntimeError("configure_host: JAX's backend has already started (an array or a "
                            "computation was made), so XLA would ignore new flags; call it "
                            "first, right after the imports")
-    os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=ynn_dots)
+    os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=ynn_dots,
+                                         fusion_emitters=fusion_emitters)
     return os.environ["XLA_FLAGS"]
