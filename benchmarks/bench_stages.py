@@ -7,14 +7,17 @@ and run time, in the same process, of
 - the six sensitivities of one such rollout (`jax.jacfwd` to the paper's six parameters);
 - the learning environment: `--env-trucks` randomised trucks, 10 steps of 0.1 s (ten RK4
   steps each, closed loop), forward and the reverse-mode gradient of the summed reward with
-  respect to every action.
+  respect to every action;
+
+and, with the stages written out, the step loop's `unroll` (`SolveConfig(unroll=u)`, RK4
+steps per iteration of the `lax.scan`) for each u of `--unroll` on the window at each N.
 
     python benchmarks/bench_stages.py [--sizes 1e2,1e3,1e4] [--env-trucks 64] [--repeats 5]
-                                      [--devices 2] [--out FILE.json]
+                                      [--unroll 1,2,4,8] [--devices 2] [--out FILE.json]
 
 Prints one JSON object (and writes it to --out): per case and setting the compile time (the
-first call) and the run time (median and minimum of `--repeats`, the two settings
-interleaved), and the largest difference of the states between the two settings.
+first call) and the run time (median and minimum of `--repeats`, the settings interleaved),
+and the largest difference of the states between the settings.
 """
 
 import argparse
@@ -27,6 +30,8 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--sizes", default="1e2,1e3,1e4")
 ap.add_argument("--env-trucks", type=int, default=64)
 ap.add_argument("--repeats", type=int, default=5)
+ap.add_argument("--unroll", default="1,2,4,8", help="the step loop's unroll values to compare "
+                "on the window (the first is the baseline of the ratios; empty: skip)")
 ap.add_argument("--devices", type=int, default=2)
 ap.add_argument("--out", default=None)
 import _harness  # noqa: E402 (before JAX starts)
@@ -56,8 +61,9 @@ TS = jnp.linspace(0.0, 5.0, 101)
 SETTINGS = {"loop": True, "unrolled": False}
 
 
-def solve(scan):
-    return jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=100, scan_stages=scan)
+def solve(scan, unroll=1):
+    return jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=100, scan_stages=scan,
+                          unroll=unroll)
 
 
 def compare(make, inputs, states=lambda out: out):
@@ -86,6 +92,34 @@ def window(n):
     make = lambda scan: (lambda b: rollout(jt.TractorSemitrailer(), SCEN, b, ts=TS,
                                            solve=solve(scan)).trajectory.x)
     return compare(make, (batch,))
+
+
+def unroll_sweep(n, values):
+    """The window over N samples for each `unroll` (stages written out): compile time, run
+    time interleaved, and each run's ratios to the first value's. JAX's caches are cleared
+    first, so every value compiles afresh (the window case above compiled unroll 1, and a
+    smaller N the chunks of a larger)."""
+    jax.clear_caches()
+    batch = Uniform.relative(P, PAPER_PARAMETERS, 0.15).sample(jax.random.key(0), n)
+    fns, firsts, row = {}, {}, {}
+    for u in values:
+        fns[u] = lambda b, u=u: rollout(jt.TractorSemitrailer(), SCEN, b, ts=TS,
+                                        solve=solve(False, u)).trajectory.x
+        c, firsts[u] = compile_and_first(fns[u], batch)
+        row[str(u)] = {"compile_s": c}
+    t = interleaved({u: (f, (batch,)) for u, f in fns.items()}, repeats=args.repeats)
+    base = values[0]
+    for u in values:
+        row[str(u)].update(t[u])
+        row[str(u)]["over_first"] = {
+            "compile": row[str(u)]["compile_s"] / row[str(base)]["compile_s"],
+            "run": t[u]["median_s"] / t[base]["median_s"]}
+        row[str(u)]["max_state_difference"] = float(np.max(np.abs(
+            np.asarray(firsts[u], float) - np.asarray(firsts[base], float))))
+        r = row[str(u)]["over_first"]
+        print(f"[bench_stages] N = {n}, unroll {u}: compile x{r['compile']:.2f}, "
+              f"run x{r['run']:.2f} (over unroll {base})", file=sys.stderr)
+    return row
 
 
 def sensitivities():
@@ -134,8 +168,14 @@ def main():
     rows["sensitivities"] = sensitivities()
     print(f"[bench_stages] environment, {args.env_trucks} trucks", file=sys.stderr)
     rows["environment"] = environment(args.env_trucks)
+    unroll = [int(v) for v in args.unroll.split(",") if v.strip()]
+    if unroll:
+        rows["unroll"] = {}
+        for n in (int(float(v)) for v in args.sizes.split(",")):
+            print(f"[bench_stages] unroll {unroll}, window, N = {n}", file=sys.stderr)
+            rows["unroll"][str(n)] = unroll_sweep(n, unroll)
     emit({"machine": machine(), "devices": args.devices, "env_trucks": args.env_trucks,
-          "cases": rows}, args.out)
+          "unroll": unroll, "cases": rows}, args.out)
 
 
 if __name__ == "__main__":

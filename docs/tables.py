@@ -236,6 +236,27 @@ def bench_stages() -> str:
                       f"calls.*", _source(BENCH_STAGES, m["command"], m["date"])])
 
 
+def rk4_unroll() -> str:
+    """The step loop's `unroll` on the window, per batch size: compile and run against the first
+    value."""
+    d = _load(BENCH_STAGES)
+    rows = []
+    for n, by in d["cases"]["unroll"].items():
+        for u, r in by.items():
+            rows.append([_g(int(n), 3), u, _g(r["compile_s"], 3), _ms(r["median_s"]),
+                         _g(r["over_first"]["compile"], 3), _g(r["over_first"]["run"], 3),
+                         _g(r["max_state_difference"], 2)])
+    first = d["unroll"][0]
+    head = ["N", "unroll", "compile [s]", "run [ms]", f"compile / unroll {first}",
+            f"run / unroll {first}", "largest state difference"]
+    m = d["machine"]
+    return "\n".join([_table(head, rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}, "
+                      f"{m['devices']} host devices; the stages written out; run times are "
+                      f"medians of interleaved calls.*",
+                      _source(BENCH_STAGES, m["command"], m["date"])])
+
+
 def learn_apg() -> str:
     """The policy learned by gradient, evaluated before, during and after training."""
     d = _load(LEARN_APG)
@@ -457,6 +478,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "learn-apg": learn_apg,
     "learn-compare": learn_compare,
     "rk4-stages": bench_stages,
+    "rk4-unroll": rk4_unroll,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
     "bench-single-matched": bench_single_matched,

@@ -131,14 +131,16 @@ def test_scan_grid_check_allows_float32_rounding_only():
         check_fixed_steps(off.astype(np.float32), 0.05, 100)
 
 
-@pytest.mark.parametrize("scan_stages", [False, True])
-def test_rk4_scan_step_is_the_taylor_polynomial_with_either_stage_form(scan_stages):
-    """`rk4_scan` on y' = lambda y, stages written out or as a loop: each step multiplies by
+@pytest.mark.parametrize("scan_stages,unroll", [(False, 1), (True, 1), (False, 2), (True, 4)])
+def test_rk4_scan_step_is_the_taylor_polynomial_with_either_stage_form(scan_stages, unroll):
+    """`rk4_scan` on y' = lambda y, stages written out or as a loop, one or several steps per
+    iteration (3 steps: unroll 2 leaves a remainder, 4 exceeds them): each step multiplies by
     the stability polynomial 1 + z + z^2/2 + z^3/6 + z^4/24 (z = h lambda)."""
     from jaxtruck.sim._solvers import rk4_scan
 
     lam, h = jnp.array([-1.7, 0.4]), 0.3
-    ys = rk4_scan(lambda t, y, a: a * y, jnp.ones(2), 0.0, h, 3, lam, scan_stages=scan_stages)
+    ys = rk4_scan(lambda t, y, a: a * y, jnp.ones(2), 0.0, h, 3, lam, scan_stages=scan_stages,
+                  unroll=unroll)
     z = np.asarray(h * lam)
     r = 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
     np.testing.assert_allclose(ys, r[None] ** np.arange(4)[:, None], rtol=1e-14)
@@ -156,3 +158,12 @@ def test_stage_loop_equals_diffrax_rk4_on_the_truck():
         solver=jt.RK4(), dt0=0.05, fixed_steps=10, scan_stages=True))
     np.testing.assert_allclose(staged.x, loop.x, rtol=1e-12, atol=1e-12)
     assert float(np.abs(staged.x[-1, 12])) > 1e-6  # (the truck has begun to roll)
+    unrolled = jt.simulate(m, sc, p, ts=ts, outputs=False, solve=jt.SolveConfig(
+        solver=jt.RK4(), dt0=0.05, fixed_steps=10, unroll=3))  # (10 steps: a remainder of 1)
+    np.testing.assert_allclose(unrolled.x, loop.x, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("unroll", [0, -2, True])
+def test_unroll_must_be_a_whole_number_of_steps(unroll):
+    with pytest.raises(ValueError, match=r"unroll = .* \[steps\] must be an integer >= 1"):
+        jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=10, unroll=unroll)

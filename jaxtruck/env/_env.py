@@ -239,8 +239,8 @@ class TruckEnv(eqx.Module):
         if solve is None and not (n_sub >= 1 and abs(n_sub * dt_sim - dt) < 1e-9 * dt):
             raise ParameterError(f"TruckEnv: dt = {dt} [s] must be a whole number of dt_sim = "
                                  f"{dt_sim} [s] steps")
-        # the stages as a loop: the gradient of a step compiles in half the time, for about
-        # a fifth more run time (`benchmarks/bench_stages.py`)
+        # the stages as a loop: the gradient of a step compiles in less than half the time,
+        # for a few per cent more run time (`benchmarks/bench_stages.py`)
         self.solve = (SolveConfig(solver=RK4(), dt0=dt / n_sub, fixed_steps=n_sub,
                                   scan_stages=True) if solve is None else solve)
         if randomise is not None and not isinstance(randomise, AbstractDistribution):

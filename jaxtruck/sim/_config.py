@@ -39,10 +39,13 @@ class SolveConfig(eqx.Module):
       `lax.scan` (`rk4_scan`) instead of Diffrax's loop; save times must lie on that grid.
     - `scan_stages`: with `fixed_steps`, the four RK4 stages as a loop over one call of the
       vector field: XLA compiles the field, and its derivative, once per step instead of
-      four times. Compilation is about 1.5-2.6 times faster and a run 3-41 % slower
+      four times. Compilation is about 1.8-2.8 times faster and a run up to 16 % slower
       (`benchmarks/bench_stages.py`), so it pays where compiling dominates (gradients,
       short runs; the learning environment's default). Default False: the four calls
       written out.
+    - `unroll`: with `fixed_steps`, RK4 steps per iteration of the step loop (`lax.scan`'s
+      `unroll`, default 1). The states are the same; what it buys is measured by
+      `benchmarks/bench_stages.py --unroll` (the performance page).
 
     `SolveConfig(rtol=1e-8, atol=1e-10)`; `config.replace(solver=RK4(), dt0=0.05)` for a
     variant.
@@ -57,6 +60,7 @@ class SolveConfig(eqx.Module):
     adjoint: dfx.AbstractAdjoint | None = None
     fixed_steps: int | None = eqx.field(static=True, default=None)
     scan_stages: bool = eqx.field(static=True, default=False)
+    unroll: int = eqx.field(static=True, default=1)
 
     def __check_init__(self):
         for name, unit in (("rtol", "-"), ("atol", "state units"), ("dt0", "s")):
@@ -68,6 +72,10 @@ class SolveConfig(eqx.Module):
         if not (isinstance(self.max_steps, numbers.Integral) and self.max_steps >= 1):
             raise InputError(f"SolveConfig: max_steps = {self.max_steps!r} must be an integer "
                              f">= 1")
+        if (isinstance(self.unroll, bool) or not isinstance(self.unroll, numbers.Integral)
+                or self.unroll < 1):
+            raise InputError(f"SolveConfig: unroll = {self.unroll!r} [steps] must be an "
+                             f"integer >= 1")
         if self.fixed_steps is not None:
             if (not isinstance(self.solver, RK4) or self.dt0 is None
                     or not isinstance(self.fixed_steps, numbers.Integral)
@@ -106,7 +114,7 @@ class SolveConfig(eqx.Module):
 
 
 FIELDS = ("solver", "rtol", "atol", "stepsize_controller", "dt0", "max_steps", "adjoint",
-          "fixed_steps", "scan_stages")
+          "fixed_steps", "scan_stages", "unroll")
 """The fields of `SolveConfig`, in order."""
 
 

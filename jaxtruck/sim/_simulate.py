@@ -188,7 +188,7 @@ def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, thro
         dt0, fixed_steps = solve.dt0, solve.fixed_steps
         assert dt0 is not None  # (SolveConfig: fixed_steps needs dt0)
         every = rk4_scan(field, y0, ts[0], dt0, fixed_steps, params,
-                         scan_stages=solve.scan_stages)
+                         scan_stages=solve.scan_stages, unroll=solve.unroll)
         k = jnp.clip(jnp.round((ts - ts[0]) / dt0), 0, fixed_steps).astype(jnp.int32)
         # (a non-finite state is reported by `Trajectory.success` and the ensemble status)
         sol_ts, ys, result = ts, every[k], dfx.RESULTS.successful

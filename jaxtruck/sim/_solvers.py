@@ -51,7 +51,8 @@ _C = np.concatenate([[0.0], _rk4_tableau.c])
 _B = np.asarray(_rk4_tableau.b_sol)
 
 
-def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False):
+def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False,
+             unroll: int = 1):
     """`(n_steps + 1, len(y0))`: y at t0, t0 + dt, ..., t0 + n_steps dt by the same RK4 as
     `RK4`, stepped by `lax.scan` instead of Diffrax's loop (no step-size logic, error estimate
     or dense output to carry): 1.05-1.2x faster in a batch on the 2-core machine
@@ -61,7 +62,10 @@ def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False
     Runge-Kutta solvers do), not four calls written out. XLA then compiles the vector field,
     and its derivative, once instead of four times, and a run is slower (the stages no
     longer fuse with each other); the states agree to round-off
-    (`benchmarks/bench_stages.py` measures both)."""
+    (`benchmarks/bench_stages.py` measures both).
+
+    `unroll`: steps per iteration of the step loop (`lax.scan`'s `unroll`); the states are the
+    same, compile time grows with it (`benchmarks/bench_stages.py --unroll` measures it)."""
     tab = _rk4_tableau  # the same coefficients as the Diffrax solver, by construction
 
     def unrolled(y, t):
@@ -86,5 +90,5 @@ def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False
 
     coefs = jnp.asarray(np.stack([_SUB, _C, _B], -1), y0.dtype)  # per stage: a, c, b
     times = t0 + dt * jnp.arange(n_steps, dtype=y0.dtype)
-    _, ys = jax.lax.scan(looped if scan_stages else unrolled, y0, times)
+    _, ys = jax.lax.scan(looped if scan_stages else unrolled, y0, times, unroll=unroll)
     return jnp.concatenate([y0[None], ys])
