@@ -18,8 +18,9 @@ Cases (eps = 15 %, the paper's six parameters, seed 0):
 On a GPU machine: `benchmarks/gpu.sh` (throughput up to 1e6 samples, float64 and float32).
 
 The host devices are made with XLA_FLAGS=--xla_force_host_platform_device_count=<devices>,
-and XLA's YNNPACK fusions for dots are off unless --ynn-dots (`jaxtruck.configure_host`, set
-here before JAX starts; what XLA_FLAGS already sets wins). Prints one JSON object.
+XLA's YNNPACK fusions for dots are off unless --ynn-dots, and XLA's earlier fusion emitters are
+used unless --fusion-emitters (`jaxtruck.configure_host`, set here before JAX starts; what
+XLA_FLAGS already sets wins). Prints one JSON object.
 """
 
 import argparse
