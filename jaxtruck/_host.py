@@ -3,7 +3,7 @@ computation of the process): call `configure_host` before that. Importing jaxtru
 start the backend, so `import jaxtruck; jaxtruck.configure_host(2)` works at the top of a
 script or notebook. The CLI and the benchmarks call it for you.
 
-Two settings matter for this workload (their effect is measured by the benchmark suite,
+Three settings matter for this workload (their effect is measured by the benchmark suite,
 `python benchmarks/run.py`; see the performance page of the documentation):
 
 - **Host devices.** One XLA CPU device runs a batch on one core; splitting the host into N
@@ -20,12 +20,12 @@ Two settings matter for this workload (their effect is measured by the benchmark
   aborts the process).
 - **XLA's earlier fusion emitters.** `--xla_cpu_use_fusion_emitters=false` has XLA's CPU
   backend generate its fused loops with the emitters it used before its MLIR fusion
-  emitters. For this model that compiles faster and runs its forward-mode tangents and
-  reverse-mode gradients about twice as fast (six sensitivities by `jax.jacfwd`, the
-  estimation's gradients), at the cost of single forward rollouts; batched forward runs are
-  about even (`python benchmarks/run.py` against the same with `--fusion-emitters`; the
-  design notes give the numbers). Set only when this jaxlib knows the flag, like the one
-  above.
+  emitters. For this model most compiles are shorter, and forward-mode tangents and
+  reverse-mode gradients cost 1.4-2.8 times less against a forward run (six sensitivities by
+  `jax.jacfwd`, the estimation's gradients), at the cost of forward runs: 5-16 % slower in
+  batches, up to about 47 % for one rollout (`python benchmarks/run.py` against the same
+  with `--fusion-emitters`; the design notes give the numbers). Set only when this jaxlib
+  knows the flag, like the one above.
 """
 
 import mmap
@@ -91,8 +91,8 @@ def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
     - `ynn_dots`: keep XLA's default of YNNPACK fusions for dots (default False: XLA emits
       the model's small dots itself, faster here; see the module docstring).
     - `fusion_emitters`: keep XLA's default of its MLIR fusion emitters (default False: the
-      earlier emitters, which compile faster and run derivatives about twice as fast here;
-      see the module docstring).
+      earlier emitters, which compile faster and make derivatives cheaper here; see the
+      module docstring).
 
     Flags already in XLA_FLAGS win. Returns the XLA_FLAGS now set. `RuntimeError` if JAX's
     backend has already started (the flags would be ignored silently)."""
