@@ -15,6 +15,7 @@ Rotation order z-y-x (yaw, then pitch about the unsprung y axis, then roll about
 R_S = R_z(psi) R_y(theta) R_x(phi) (docs/model.md §4.1; modelling choice 1 of §7.1).
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -115,6 +116,46 @@ def transpose(M):
 def matmul(A, B):
     Bt = transpose(B)
     return tuple(tuple(dot(row, col) for col in Bt) for row in A)
+
+
+def store(*arrays) -> tuple[jax.Array, ...]:
+    """The arrays, each computed once. XLA fuses a value into every consumer fusion and
+    recomputes it there; for the values that feed many fusions (the trig of the angles, the CoG
+    offsets, rotated inertias, bias accelerations, spring forces, wheel speeds, normal loads)
+    that doubled the flops of a batched call. A product with the identity is a `dot`, which XLA
+    does not fuse, so consumers read the stored values instead. (`lax.optimization_barrier`
+    does not survive XLA's CPU pipeline here.) XLA's count per call
+    (`python benchmarks/bench_model.py`): 6.7 k flops and 452 transcendentals before, 3.9 k
+    and 28 after. Same shapes in, tuple out."""
+    if len(arrays) == 1:  # (a dot with a 1x1 identity would be simplified to a multiply)
+        v = arrays[0]
+        return (v @ jnp.eye(v.shape[-1], dtype=v.dtype),)
+    v = jnp.stack(arrays, -1)
+    v = v @ jnp.eye(len(arrays), dtype=v.dtype)
+    return tuple(v[..., i] for i in range(len(arrays)))
+
+
+def inv3_sym(a, b, c, d, e, f):
+    """Entries (00, 01, 02, 11, 12, 22) of the inverse of the symmetric matrix
+    [[a, b, c], [b, d, e], [c, e, f]], by the adjugate (elementwise)."""
+    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+    E, F, I = a * f - c * c, b * c - a * e, a * d - b * b
+    inv_det = 1.0 / (a * A + b * B + c * C)
+    return A * inv_det, B * inv_det, C * inv_det, E * inv_det, F * inv_det, I * inv_det
+
+
+def eliminate_rotations(M, f):
+    """The rotational block of a body's 5 x 5 mass matrix eliminated: `M` {(k, l): entry} its
+    upper triangle in the speeds (vx, vy, droll, dpitch, dyaw), `f` its five forcings. Returns
+    (B, D^-1 B, D^-1 f_rot) with D the 3 x 3 rotational block and B[i][j] its coupling of
+    rotation i to speed j; elementwise, so for one body or both at once."""
+    B = [[M[j, 2 + i] for j in (0, 1)] for i in range(3)]  # rotation row i, speed j
+    Di = inv3_sym(M[2, 2], M[2, 3], M[2, 4], M[3, 3], M[3, 4], M[4, 4])
+    Dinv = ((Di[0], Di[1], Di[2]), (Di[1], Di[3], Di[4]), (Di[2], Di[4], Di[5]))
+    DinvB = [[add(*(mul(Dinv[i][k], B[k][j]) for k in range(3))) for j in (0, 1)]
+             for i in range(3)]
+    Dinvf = [add(*(mul(Dinv[i][k], f[2 + k]) for k in range(3))) for i in range(3)]
+    return B, DinvB, Dinvf
 
 
 class UnitFrames:

@@ -24,8 +24,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._errors import InputError
 from .._types import AnyArray, Bool, Float, Inputs, InputsLike, RealScalar, State, StateLike
-from . import _forces as forces, _kane_ad, _kinematics as kin
+from . import _forces as forces, _kane_ad, _kinematics as kin, _scalar
 from ._layout import StationLayout
 from ._params import TRACTOR, TRAILER, TruckParams
 from ._state import I_VX, I_VY, SL_ALPHA, SL_ANGLES, SL_POS, SL_RATES, state_names
@@ -62,30 +63,8 @@ OUTPUT_UNITS = {"Fz": "N", "Fy": "N", "LTR": "-", "ay": "m/s^2", "articulation":
 _BODY_SPEEDS = np.array([[0, 1, 2, 3, 4], [0, 1, 5, 6, 7]])
 
 
-def _materialise(*arrays) -> tuple[jax.Array, ...]:
-    """The arrays, each computed once. XLA fuses a value into every consumer fusion and
-    recomputes it there; for the values that feed many fusions (the trig of the angles, the CoG
-    offsets, rotated inertias, bias accelerations, spring forces, wheel speeds, normal loads)
-    that doubled the flops of a batched call. A product with the identity is a `dot`, which XLA
-    does not fuse, so consumers read the stored values instead. (`lax.optimization_barrier`
-    does not survive XLA's CPU pipeline here.) XLA's count per call
-    (`python benchmarks/bench_model.py`): 6.7 k flops and 452 transcendentals before, 3.9 k
-    and 28 after. Same shapes in, tuple out."""
-    if len(arrays) == 1:  # (a dot with a 1x1 identity would be simplified to a multiply)
-        v = arrays[0]
-        return (v @ jnp.eye(v.shape[-1], dtype=v.dtype),)
-    v = jnp.stack(arrays, -1)
-    v = v @ jnp.eye(len(arrays), dtype=v.dtype)
-    return tuple(v[..., i] for i in range(len(arrays)))
-
-
-def _inv3_sym(a, b, c, d, e, f):
-    """Entries (00, 01, 02, 11, 12, 22) of the inverse of the symmetric matrix
-    [[a, b, c], [b, d, e], [c, e, f]], by the adjugate (elementwise)."""
-    A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
-    E, F, I = a * f - c * c, b * c - a * e, a * d - b * b
-    inv_det = 1.0 / (a * A + b * B + c * C)
-    return A * inv_det, B * inv_det, C * inv_det, E * inv_det, F * inv_det, I * inv_det
+FORMS = ("arrays", "scalar")
+"""The forms of `TractorSemitrailer.vector_field` (its `form`)."""
 
 
 class _Eval(NamedTuple):
@@ -120,6 +99,12 @@ class TractorSemitrailer(eqx.Module):
     - `learned`: optional learned generalised forces `(x, u) -> (8,)` [N, N, N m x 6] on the
       speeds (v_x, v_y, tractor roll, pitch, yaw, trailer roll, pitch, yaw), added to the
       forcing f_u (e.g. `residual.ResidualForces`; a hybrid model). `None`: physics only.
+    - `form`: how `vector_field` is computed, the same equations to round-off: `"arrays"`
+      (default) over arrays of the two bodies and of the tyre stations; `"scalar"` written
+      out per body and per station (`jaxtruck.model._scalar`): faster for batched forward
+      solves with `configure_host(fusion_emitters=True, multi_output_fusion=True)`, slower
+      with the default settings and for derivatives, and longer to compile
+      (`python benchmarks/bench_form.py` measures both).
 
     The state is the flat vector of `jaxtruck.state` (`state_names(params.axles)`), the input the
     vector `(delta_f [rad], kappa_left [-], kappa_right [-])`.
@@ -129,6 +114,12 @@ class TractorSemitrailer(eqx.Module):
     v_min: float = eqx.field(static=True, default=1.0)
     v_sign: float = eqx.field(static=True, default=0.1)
     learned: Callable[[jax.Array, jax.Array], jax.Array] | None = None
+    form: str = eqx.field(static=True, default="arrays")
+
+    def __check_init__(self):
+        if self.form not in FORMS:
+            raise InputError(f"form must be one of {', '.join(FORMS)} (how the vector field is "
+                             f"computed; no unit), got {self.form!r}")
 
     def state_names(self, params: TruckParams) -> tuple[str, ...]:
         return state_names(params.axles)
@@ -146,10 +137,10 @@ class TractorSemitrailer(eqx.Module):
         body = lambda name: jnp.stack([getattr(t, name), getattr(s, name)])
         m, x_G, hz = body("m"), body("x_G"), body("h") - params.h_H
 
-        # every angle's cosine and sine, computed once (`_materialise`: otherwise XLA
+        # every angle's cosine and sine, computed once (`kin.store`: otherwise XLA
         # recomputes them inside each of the ~30 fusions that use them)
         ang = jnp.concatenate([roll, pitch, yaw, jnp.stack([yaw[0] - yaw[1], u[0]])])
-        cos, sin = _materialise(jnp.cos(ang), jnp.sin(ang))
+        cos, sin = kin.store(jnp.cos(ang), jnp.sin(ang))
         cf, ct, cy = cos[0:2], cos[2:4], cos[4:6]
         sf, st, sy = sin[0:2], sin[2:4], sin[4:6]
         cos_art, sin_art, cos_d, sin_d = cos[6], sin[6], cos[7], sin[7]
@@ -158,13 +149,13 @@ class TractorSemitrailer(eqx.Module):
         fr = kin.UnitFrames(cf, sf, ct, st, droll, dpitch, dyaw)
         c_vx, c_vy = kin.hitch_partials(cos_art, sin_art)
         vH = kin.vadd(kin.scale(vx, c_vx), kin.scale(vy, c_vy))
-        rG = _materialise(*kin.matvec(fr.R, (x_G, 0.0, hz)))
+        rG = kin.store(*kin.matvec(fr.R, (x_G, 0.0, hz)))
         # partial velocities of the CoG and partial angular velocities, speeds k = 0..4
         cols = (c_vx, c_vy) + tuple(kin.cross(e, rG) for e in fr.axes)
         inertia = ((body("Ixx"), 0.0, -body("Ixz")), (0.0, body("Iyy"), 0.0),
                    (-body("Ixz"), 0.0, body("Izz")))
         IE = kin.matmul(kin.matmul(fr.R, inertia), kin.transpose(fr.R))
-        i00, i01, i02, i11, i12, i22 = _materialise(IE[0][0], IE[0][1], IE[0][2], IE[1][1],
+        i00, i01, i02, i11, i12, i22 = kin.store(IE[0][0], IE[0][1], IE[0][2], IE[1][1],
                                                     IE[1][2], IE[2][2])
         IE = ((i00, i01, i02), (i01, i11, i12), (i02, i12, i22))  # symmetric
         IE_axes = [kin.matvec(IE, e) for e in fr.axes]
@@ -178,8 +169,8 @@ class TractorSemitrailer(eqx.Module):
         w = fr.omega
         a0 = kin.vadd(kin.scale(dyaw[0], (kin.neg(vH[1]), vH[0], 0.0)),
                       kin.cross(fr.omega_dot0, rG), kin.cross(w, kin.cross(w, rG)))
-        a0 = _materialise(*a0)
-        tau0 = _materialise(*kin.vadd(kin.matvec(IE, fr.omega_dot0),
+        a0 = kin.store(*a0)
+        tau0 = kin.store(*kin.vadd(kin.matvec(IE, fr.omega_dot0),
                                       kin.cross(w, kin.matvec(IE, w))))
         # --- stations: suspension (docs/model.md §5.2)
         xn, sn = jnp.repeat(ax.x, 2), lay.side
@@ -188,7 +179,7 @@ class TractorSemitrailer(eqx.Module):
             xn, sn, wn, lay.spread(cf), lay.spread(sf), lay.spread(ct), lay.spread(st))
         dz_rate = l_roll * lay.spread(droll) + l_pitch * lay.spread(dpitch)
         F0 = params.static_preloads()
-        Fs, = _materialise(forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2),
+        Fs, = kin.store(forces.suspension_force(F0, jnp.repeat(ax.k, 2), jnp.repeat(ax.c, 2),
                                                    dz, dz_rate))
 
         # --- tyres (docs/model.md §5.5)
@@ -198,7 +189,7 @@ class TractorSemitrailer(eqx.Module):
         dyaw_n = lay.spread(dyaw)
         vQx = lay.spread(vH[0]) - dyaw_n * sn * trk / 2
         vQy = lay.spread(vH[1]) + dyaw_n * xn
-        vx_n, vy_n = _materialise(*wheel_velocity(vQx, vQy, cd, sd))
+        vx_n, vy_n = kin.store(*wheel_velocity(vQx, vQy, cd, sd))
         sigma = jnp.repeat(ax.sigma, 2)
         alpha_dot = self.tyre.slip_rate(alpha, vx_n, vy_n, sigma, self.v_min)
         C_alpha, C_kappa = jnp.repeat(ax.C_alpha, 2), jnp.repeat(ax.C_kappa, 2)
@@ -217,7 +208,7 @@ class TractorSemitrailer(eqx.Module):
         if self.tyre.refine_load_transfer:
             fy = self.tyre.station_lateral_forces(alpha, kappa, fz, stations)
             fz, fz_raw, lift = loads(jnp.repeat((cd * fy).reshape(-1, 2).sum(-1), 2))
-        fz, = _materialise(fz)
+        fz, = kin.store(fz)
         fx, fy = self.tyre.station_forces(alpha, kappa, fz, stations)
         fx = fx + forces.rolling_resistance(params.c1, params.c2, vx_n, fz, self.v_sign)
         FxU, FyU = cd * fx - sd * fy, sd * fx + cd * fy
@@ -257,12 +248,7 @@ class TractorSemitrailer(eqx.Module):
         """u' by block elimination (M_u is SPD): each body's 3x3 rotational block is solved
         given the hitch acceleration, which leaves a 2x2 Schur complement for (vx', vy')."""
         M, f = ev.M, ev.f
-        B = [[M[j, 2 + i] for j in (0, 1)] for i in range(3)]  # rotation row i, speed j
-        Di = _inv3_sym(M[2, 2], M[2, 3], M[2, 4], M[3, 3], M[3, 4], M[4, 4])
-        Dinv = ((Di[0], Di[1], Di[2]), (Di[1], Di[3], Di[4]), (Di[2], Di[4], Di[5]))
-        DinvB = [[kin.add(*(kin.mul(Dinv[i][k], B[k][j]) for k in range(3))) for j in (0, 1)]
-                 for i in range(3)]
-        Dinvf = [kin.add(*(kin.mul(Dinv[i][k], f[2 + k]) for k in range(3))) for i in range(3)]
+        B, DinvB, Dinvf = kin.eliminate_rotations(M, f)
         bsum = lambda v: v[0] + v[1]  # over the two bodies
         S = {(j, l): bsum(M[min(j, l), max(j, l)]
                           - kin.add(*(kin.mul(B[i][j], DinvB[i][l]) for i in range(3))))
@@ -296,6 +282,8 @@ class TractorSemitrailer(eqx.Module):
 
     def vector_field(self, t: RealScalar, x: State, u: Inputs, params: TruckParams) -> State:
         """x' = f(x, u) with the state layout of `jaxtruck.state`. `t` is unused (autonomous)."""
+        if self.form == "scalar":
+            return _scalar.vector_field(self, x, u, params)
         ev = self._evaluate(x, u, params)
         a, r = self._solve(ev)
         return jnp.concatenate([jnp.stack(a), ev.pos_dot, jnp.stack(r, -1).reshape(6),
