@@ -10,7 +10,7 @@ Three settings matter for this workload (their effect is measured by the benchma
   devices (`--xla_force_host_platform_device_count=N`) lets `uncertainty.rollout` shard a batch
   over them.
 - **Small dots outside YNNPACK.** The model stores the values many kernels read with a product
-  by a small identity matrix (`model._materialise`), about eight per evaluation. XLA's CPU
+  by a small identity matrix (`model._kinematics.store`), about eight per evaluation. XLA's CPU
   backend hands every dot to a YNNPACK fusion by default, whose per-call overhead dominates a
   2 x 2 product; with `--xla_cpu_experimental_ynn_fusion_type=` (empty: no YNNPACK fusions)
   XLA emits them itself: the paper's window 1.2-1.3x faster, the ensemble throughput 1.2x on
@@ -26,6 +26,12 @@ Three settings matter for this workload (their effect is measured by the benchma
   batches, up to about 47 % for one rollout (`python benchmarks/run.py` against the same
   with `--fusion-emitters`; the design notes give the numbers). Set only when this jaxlib
   knows the flag, like the one above.
+
+A fourth, off by default: **XLA's multi-output fusion**
+(`--xla_backend_extra_options=xla_cpu_use_multi_output_fusion`), fused loops with several
+outputs, so a value several kernels read is computed once. It makes derivatives slower; with
+the MLIR emitters and `TractorSemitrailer(form="scalar")` it is the fastest setting measured
+for forward-only ensembles (`python benchmarks/bench_form.py`).
 """
 
 import mmap
@@ -36,6 +42,8 @@ from pathlib import Path
 DEVICES_FLAG = "--xla_force_host_platform_device_count"
 YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type"
 EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters"
+EXTRA_FLAG = "--xla_backend_extra_options"
+MOF_OPTION = "xla_cpu_use_multi_output_fusion"
 
 
 def _jaxlib_knows(flag: str) -> bool:
@@ -65,10 +73,12 @@ def cores() -> int:
 
 
 def host_flags(devices: int | None = None, *, ynn_dots: bool = False,
-               fusion_emitters: bool = False, flags: str | None = None) -> str:
+               fusion_emitters: bool = False, multi_output_fusion: bool = False,
+               flags: str | None = None) -> str:
     """The XLA_FLAGS `configure_host` would set: `flags` (default the environment's) with
-    the device count (`devices` > 1), the YNNPACK setting and the fusion emitters' added
-    where `flags` does not already name them (what the user set wins)."""
+    the device count (`devices` > 1), the YNNPACK setting, the fusion emitters' and the
+    multi-output fusion added where `flags` does not already name them (what the user set
+    wins)."""
     flags = os.environ.get("XLA_FLAGS", "") if flags is None else flags
     if devices is not None:
         if int(devices) != devices or devices < 1:
@@ -79,11 +89,13 @@ def host_flags(devices: int | None = None, *, ynn_dots: bool = False,
         flags = f"{flags} {YNN_FLAG}="
     if not fusion_emitters and EMITTERS_FLAG not in flags and _jaxlib_knows(EMITTERS_FLAG):
         flags = f"{flags} {EMITTERS_FLAG}=false"
+    if multi_output_fusion and EXTRA_FLAG not in flags and _jaxlib_knows(MOF_OPTION):
+        flags = f"{flags} {EXTRA_FLAG}={MOF_OPTION}"
     return flags.strip()
 
 
 def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
-                   fusion_emitters: bool = False) -> str:
+                   fusion_emitters: bool = False, multi_output_fusion: bool = False) -> str:
     """Set this process's XLA_FLAGS for the CPU backend before JAX starts it.
 
     - `devices`: split the host into this many XLA devices (default: leave the count alone;
@@ -93,6 +105,8 @@ def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
     - `fusion_emitters`: keep XLA's default of its MLIR fusion emitters (default False: the
       earlier emitters, which compile faster and make derivatives cheaper here; see the
       module docstring).
+    - `multi_output_fusion`: let XLA's CPU backend fuse loops with several outputs
+      (`--xla_backend_extra_options=xla_cpu_use_multi_output_fusion`; default False).
 
     Flags already in XLA_FLAGS win. Returns the XLA_FLAGS now set. `RuntimeError` if JAX's
     backend has already started (the flags would be ignored silently)."""
@@ -103,5 +117,6 @@ def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
                            "computation was made), so XLA would ignore new flags; call it "
                            "first, right after the imports")
     os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=ynn_dots,
-                                         fusion_emitters=fusion_emitters)
+                                         fusion_emitters=fusion_emitters,
+                                         multi_output_fusion=multi_output_fusion)
     return os.environ["XLA_FLAGS"]

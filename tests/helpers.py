@@ -78,3 +78,48 @@ def saturating_data():
             rec(steer("slalom-50kmh-0.07-0.3Hz", jt.Sine(0.07, 0.3, 0.5), 10.0, 50.0), 13),
             rec(steer("ramp-3.5deg-hold", jt.Ramp(np.radians(3.5), 4.0), 8.0), 16)]
     return plant, truth, train, test
+
+
+def host_case(repeat: int = 1, devices=None, sensitivity: bool = False) -> dict:
+    """The small ensemble the host tests compare across processes (`test_host.py`): a 1 s open
+    ramp steer of trucks with two trailer masses and CoG heights (`repeat` times over), RK4 in
+    the scan; with `sensitivity`, also the forward-mode sensitivity of one nominal Tsit5 run to
+    the trailer's CoG height. Returns {"x": states, "J": sensitivity}; runs in whatever
+    process imports it, so a child started with other XLA flags computes the same case."""
+    import diffrax
+    import jax
+
+    import jaxtruck as jt
+    from jaxtruck.uncertainty import parameter_sets, rollout
+
+    sc = jt.Scenario(name="r", duration=1.0, speed=50 / 3.6, controller=jt.OpenLoop(
+        steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
+    p = jt.TruckParams.nominal()
+    ps = parameter_sets(p, ("trailer.m", "trailer.h"),
+                        np.array([[3.0e4, 2.0], [4.0e4, 2.3]] * repeat))
+    out = {"x": np.asarray(rollout(jt.TractorSemitrailer(), sc, ps, devices=devices, solve=(
+        jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20))).trajectory.x)}
+    if sensitivity:
+        out["J"] = np.asarray(jax.jacfwd(lambda q: jt.simulate(
+            jt.TractorSemitrailer(), sc, q, outputs=False,
+            adjoint=diffrax.ForwardMode()).x)(p).trailer.h)
+    return out
+
+
+def child_process(code: str, out, env_flags: str | None = None, timeout: int = 300) -> dict:
+    """Run `code` in a fresh Python process with float64, `helpers` importable and XLA_FLAGS
+    set to `env_flags` (None: unset); `code` saves its results with `save(**arrays)` to the
+    npz file `out`. Returns the loaded arrays."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    if env_flags is not None:
+        env["XLA_FLAGS"] = env_flags
+    head = (f"import sys, numpy as np, jax\njax.config.update('jax_enable_x64', True)\n"
+            f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+            f"save = lambda **a: np.savez({str(out)!r}, **a)\n")
+    subprocess.run([sys.executable, "-c", head + code], env=env, check=True, timeout=timeout)
+    return dict(np.load(out))

@@ -1,24 +1,23 @@
 """`jaxtruck.configure_host`: XLA_FLAGS for the CPU backend, set before JAX starts it."""
 
 import os
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import jaxtruck as jt
+from helpers import child_process, host_case
 from jaxtruck._host import (
     DEVICES_FLAG,
     EMITTERS_FLAG,
+    EXTRA_FLAG,
+    MOF_OPTION,
     YNN_FLAG,
     _jaxlib_knows,
     configure_host,
     host_flags,
 )
-from jaxtruck.uncertainty import parameter_sets, rollout
 
 
 def test_flags_the_user_set_win():
@@ -38,6 +37,14 @@ def test_the_earlier_fusion_emitters_are_the_default_where_xla_has_the_switch():
         host_flags(0, flags="")
 
 
+def test_multi_output_fusion_only_when_asked_and_the_users_options_win():
+    assert EXTRA_FLAG not in host_flags(flags="")
+    on = host_flags(multi_output_fusion=True, flags="")
+    assert (f"{EXTRA_FLAG}={MOF_OPTION}" in on) == _jaxlib_knows(MOF_OPTION)
+    mine = f"{EXTRA_FLAG}=xla_cpu_some_option"
+    assert host_flags(multi_output_fusion=True, flags=mine).count(EXTRA_FLAG) == 1
+
+
 def test_flag_detection_reads_this_jaxlib():
     assert _jaxlib_knows(DEVICES_FLAG)
     assert not _jaxlib_knows("--xla_cpu_no_such_flag_in_any_jaxlib")
@@ -51,76 +58,37 @@ def test_configure_after_the_backend_started_is_an_error():
     assert os.environ.get("XLA_FLAGS") == before
 
 
-_CHILD = """
-import sys, numpy as np, jax
-jax.config.update("jax_enable_x64", True)
-import jaxtruck as jt
-from jaxtruck.uncertainty import parameter_sets, rollout
-flags = jt.configure_host(2)
-sc = jt.Scenario(name="r", duration=1.0, speed=50 / 3.6, controller=jt.OpenLoop(
-    steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
-p = jt.TruckParams.nominal()
-ps = parameter_sets(p, ("trailer.m", "trailer.h"), np.array([[3.0e4, 2.0], [4.0e4, 2.3]] * 2))
-ens = rollout(jt.TractorSemitrailer(), sc, ps,
-              solve=jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20))
-np.savez(sys.argv[1], x=ens.trajectory.x, devices=jax.device_count(), flags=flags)
-"""
-
-
 @pytest.mark.extended
 def test_configured_process_gets_its_devices_and_the_same_states(tmp_path):
     """A fresh process that calls `configure_host(2)` first has two devices (and, where this
     jaxlib knows the flags, the YNNPACK and fusion-emitter settings), and its sharded
     ensemble's states equal those of this process, one device, to rounding (and those of a
     process with XLA's defaults: `test_the_cli_settings_change_no_state`)."""
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    out = tmp_path / "child.npz"
-    subprocess.run([sys.executable, "-c", _CHILD, str(out)], env=env, check=True, timeout=300)
-    child = np.load(out)
+    child = child_process(
+        "import jaxtruck as jt\nflags = jt.configure_host(2)\nfrom helpers import host_case\n"
+        "save(**host_case(repeat=2), devices=jax.device_count(), flags=flags)",
+        tmp_path / "child.npz")
     assert int(child["devices"]) == 2
     assert (YNN_FLAG in str(child["flags"])) == _jaxlib_knows(YNN_FLAG)
     assert (EMITTERS_FLAG in str(child["flags"])) == _jaxlib_knows(EMITTERS_FLAG)
-    sc = jt.Scenario(name="r", duration=1.0, speed=50 / 3.6, controller=jt.OpenLoop(
-        steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
-    ps = parameter_sets(jt.TruckParams.nominal(), ("trailer.m", "trailer.h"),
-                        jnp.array([[3.0e4, 2.0], [4.0e4, 2.3]] * 2))
-    ens = rollout(jt.TractorSemitrailer(), sc, ps, devices=jax.devices()[:1],
-                  solve=jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20))
-    x = np.asarray(ens.trajectory.x)
+    x = host_case(repeat=2, devices=jax.devices()[:1])["x"]
     assert np.all(np.isfinite(x)) and np.abs(x[:, -1, 1]).max() > 1e-3  # it did steer
     np.testing.assert_allclose(child["x"], x, rtol=1e-12, atol=1e-12)
 
 
-_DEFAULTS_CHILD = """
-import sys, numpy as np, jax
-jax.config.update("jax_enable_x64", True)
-import diffrax, jaxtruck as jt
-from jaxtruck.uncertainty import parameter_sets, rollout
-sc = jt.Scenario(name="r", duration=1.0, speed=50 / 3.6, controller=jt.OpenLoop(
-    steer=jt.Ramp(np.radians(8.0), 1.0)), dt_save=0.05)
-p = jt.TruckParams.nominal()
-ps = parameter_sets(p, ("trailer.m", "trailer.h"), np.array([[3.0e4, 2.0], [4.0e4, 2.3]]))
-x = rollout(jt.TractorSemitrailer(), sc, ps,
-            solve=jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20)).trajectory.x
-J = jax.jacfwd(lambda p: jt.simulate(jt.TractorSemitrailer(), sc, p, outputs=False,
-               adjoint=diffrax.ForwardMode()).x)(p).trailer.h
-np.savez(sys.argv[1], x=x, J=J)
-"""
-
-
-def test_the_cli_settings_change_no_state(tmp_path):
-    """The CPU-backend settings of `configure_host` (which the test session uses) change how
-    XLA compiles, not what it computes: an ensemble and a forward-mode sensitivity in a process
-    with XLA's defaults equal this process's to rounding."""
+@pytest.mark.parametrize("flags", ["", f"{EXTRA_FLAG}={MOF_OPTION}"],
+                         ids=["XLA's defaults", "multi-output fusion"])
+def test_the_cli_settings_change_no_state(tmp_path, flags):
+    """The CPU-backend settings of `configure_host` (which the test session uses), and its
+    multi-output fusion, change how XLA compiles, not what it computes: an ensemble and a
+    forward-mode sensitivity in a process with XLA's defaults (or with multi-output fusion
+    on) equal this process's to rounding."""
     assert EMITTERS_FLAG in os.environ.get("XLA_FLAGS", "") or not _jaxlib_knows(EMITTERS_FLAG)
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    out = tmp_path / "defaults.npz"
-    subprocess.run([sys.executable, "-c", _DEFAULTS_CHILD, str(out)], env=env, check=True,
-                   timeout=300)
-    child = np.load(out)
-    here = {}
-    exec(_DEFAULTS_CHILD.replace("np.savez(sys.argv[1], x=x, J=J)", "here.update(x=x, J=J)"),
-         {"here": here})
+    if flags and not _jaxlib_knows(MOF_OPTION):
+        pytest.skip("this jaxlib has no multi-output fusion on the CPU")
+    child = child_process("from helpers import host_case\nsave(**host_case(sensitivity=True))",
+                          tmp_path / "child.npz", env_flags=flags)
+    here = host_case(sensitivity=True)
     assert np.abs(child["J"]).max() > 1e-3  # (the sensitivity is not trivially zero)
     np.testing.assert_allclose(child["x"], here["x"], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(child["J"], here["J"], rtol=1e-10,
