@@ -9,6 +9,7 @@ import sys
 import time
 
 import jax
+import numpy as np
 
 
 _COMPILES = [0]
@@ -23,24 +24,29 @@ jax.monitoring.register_event_duration_secs_listener(_count)
 
 
 def add_host_arguments(ap) -> None:
-    """The `--ynn-dots` and `--fusion-emitters` switches every benchmark takes
-    (`set_host_flags`)."""
+    """The `--ynn-dots`, `--fusion-emitters` and `--multi-output-fusion` switches every
+    benchmark takes (`set_host_flags`)."""
     ap.add_argument("--ynn-dots", action="store_true",
                     help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets "
                          "it: jaxtruck.configure_host)")
     ap.add_argument("--fusion-emitters", action="store_true",
                     help="keep XLA's MLIR fusion emitters (default off: the earlier emitters, "
                          "as the CLI sets it: jaxtruck.configure_host)")
+    ap.add_argument("--multi-output-fusion", action="store_true",
+                    help="let XLA's CPU backend fuse loops with several outputs (default off, "
+                         "as the CLI sets it: jaxtruck.configure_host)")
 
 
 def set_host_flags(args, devices: int | None = None) -> None:
     """XLA_FLAGS for this process (`jaxtruck._host.host_flags`: `devices` host devices, YNNPACK
-    for dots unless --ynn-dots, the earlier fusion emitters unless --fusion-emitters), before
-    JAX starts its backend (importing it does not)."""
+    for dots unless --ynn-dots, the earlier fusion emitters unless --fusion-emitters, XLA's
+    multi-output fusion with --multi-output-fusion), before JAX starts its backend (importing
+    it does not)."""
     from jaxtruck._host import host_flags
 
     os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=args.ynn_dots,
-                                         fusion_emitters=args.fusion_emitters)
+                                         fusion_emitters=args.fusion_emitters,
+                                         multi_output_fusion=args.multi_output_fusion)
 
 
 def machine() -> dict:
@@ -92,6 +98,27 @@ def interleaved(cases: dict, repeats: int = 7, number: int = 1) -> dict:
             compiles[name] += _COMPILES[0] - c0
     return {name: {"median_s": statistics.median(t), "min_s": min(t), "compiles": compiles[name]}
             for name, t in times.items()}
+
+
+def compare(makes: dict, inputs: tuple, repeats: int = 5, states=lambda out: out) -> dict:
+    """Settings of one case against the first: `makes` {name: function of `inputs`}. Each is
+    compiled (its first call timed), then all are timed interleaved. Per setting: `compile_s`,
+    the timings, `over_first` (compile and run time over the first setting's) and
+    `max_state_difference` to the first setting (of `states(output)`)."""
+    fns, firsts, row = dict(makes), {}, {}
+    for name, fn in fns.items():
+        c, firsts[name] = compile_and_first(fn, *inputs)
+        row[name] = {"compile_s": c}
+    t = interleaved({n: (f, inputs) for n, f in fns.items()}, repeats=repeats)
+    base = next(iter(fns))
+    ref = np.asarray(states(firsts[base]), float)
+    for name in fns:
+        row[name].update(t[name])
+        row[name]["over_first"] = {"compile": row[name]["compile_s"] / row[base]["compile_s"],
+                                   "run": t[name]["median_s"] / t[base]["median_s"]}
+        row[name]["max_state_difference"] = float(np.max(np.abs(
+            np.asarray(states(firsts[name]), float) - ref)))
+    return row
 
 
 def emit(result: dict, out: str | None = None):

@@ -47,8 +47,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
-import numpy as np
-from _harness import compile_and_first, emit, interleaved, machine
+from _harness import emit, machine
 
 import jaxtruck as jt
 from jaxtruck.env import TruckEnv
@@ -67,20 +66,14 @@ def solve(scan, unroll=1):
 
 
 def compare(make, inputs, states=lambda out: out):
-    """Compile each setting's function, time both interleaved; the settings' row."""
-    fns, firsts, row = {}, {}, {}
-    for name, scan in SETTINGS.items():
-        fns[name] = make(scan)
-        c, firsts[name] = compile_and_first(fns[name], *inputs)
-        row[name] = {"compile_s": c}
-    t = interleaved({n: (f, inputs) for n, f in fns.items()}, repeats=args.repeats)
-    for name in SETTINGS:
-        row[name].update(t[name])
-    a, b = (np.asarray(states(firsts[n]), float) for n in SETTINGS)
-    row["max_state_difference"] = float(np.max(np.abs(a - b)))
-    row["loop_over_unrolled"] = {"compile": row["loop"]["compile_s"]
-                                 / row["unrolled"]["compile_s"],
-                                 "run": row["loop"]["median_s"] / row["unrolled"]["median_s"]}
+    """Compile each setting's function, time both interleaved; the settings' row, with the
+    loop's compile and run time over the written-out stages'."""
+    row = _harness.compare({n: make(scan) for n, scan in SETTINGS.items()}, inputs,
+                           args.repeats, states)
+    unrolled = row["unrolled"]["over_first"]  # (over the loop, the first setting)
+    row["max_state_difference"] = row["unrolled"]["max_state_difference"]
+    row["loop_over_unrolled"] = {"compile": 1.0 / unrolled["compile"],
+                                 "run": 1.0 / unrolled["run"]}
     r = row["loop_over_unrolled"]
     print(f"[bench_stages] compile x{r['compile']:.2f}, run x{r['run']:.2f} "
           f"(loop / unrolled)", file=sys.stderr)
@@ -101,24 +94,14 @@ def unroll_sweep(n, values):
     smaller N the chunks of a larger)."""
     jax.clear_caches()
     batch = Uniform.relative(P, PAPER_PARAMETERS, 0.15).sample(jax.random.key(0), n)
-    fns, firsts, row = {}, {}, {}
+    makes = {str(u): (lambda b, u=u: rollout(jt.TractorSemitrailer(), SCEN, b, ts=TS,
+                                             solve=solve(False, u)).trajectory.x)
+             for u in values}
+    row = _harness.compare(makes, (batch,), args.repeats)
     for u in values:
-        fns[u] = lambda b, u=u: rollout(jt.TractorSemitrailer(), SCEN, b, ts=TS,
-                                        solve=solve(False, u)).trajectory.x
-        c, firsts[u] = compile_and_first(fns[u], batch)
-        row[str(u)] = {"compile_s": c}
-    t = interleaved({u: (f, (batch,)) for u, f in fns.items()}, repeats=args.repeats)
-    base = values[0]
-    for u in values:
-        row[str(u)].update(t[u])
-        row[str(u)]["over_first"] = {
-            "compile": row[str(u)]["compile_s"] / row[str(base)]["compile_s"],
-            "run": t[u]["median_s"] / t[base]["median_s"]}
-        row[str(u)]["max_state_difference"] = float(np.max(np.abs(
-            np.asarray(firsts[u], float) - np.asarray(firsts[base], float))))
         r = row[str(u)]["over_first"]
         print(f"[bench_stages] N = {n}, unroll {u}: compile x{r['compile']:.2f}, "
-              f"run x{r['run']:.2f} (over unroll {base})", file=sys.stderr)
+              f"run x{r['run']:.2f} (over unroll {values[0]})", file=sys.stderr)
     return row
 
 
@@ -161,7 +144,8 @@ def environment(n):
 
 def main():
     rows = {"window": {}}
-    for n in (int(float(v)) for v in args.sizes.split(",")):
+    sizes = [int(float(v)) for v in args.sizes.split(",")]
+    for n in sizes:
         print(f"[bench_stages] window, N = {n}", file=sys.stderr)
         rows["window"][str(n)] = window(n)
     print("[bench_stages] six sensitivities", file=sys.stderr)
@@ -171,7 +155,7 @@ def main():
     unroll = [int(v) for v in args.unroll.split(",") if v.strip()]
     if unroll:
         rows["unroll"] = {}
-        for n in (int(float(v)) for v in args.sizes.split(",")):
+        for n in sizes:
             print(f"[bench_stages] unroll {unroll}, window, N = {n}", file=sys.stderr)
             rows["unroll"][str(n)] = unroll_sweep(n, unroll)
     emit({"machine": machine(), "devices": args.devices, "env_trucks": args.env_trucks,

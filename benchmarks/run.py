@@ -3,7 +3,7 @@
     python benchmarks/run.py [--cases single,window,throughput,sensitivities,pem,flops,
                               float32,compile_cache] [--repeats 7] [--devices 2]
                              [--sizes 1e2,1e3,1e4] [--chunk-size 512] [--float32]
-                             [--out results.json]
+                             [--form arrays|scalar] [--out results.json]
 
 One harness (`_harness.py`): compile time apart from run time, a warm-up, medians and minima of
 repeats, every compared case of a table interleaved round-robin in one process; one JSON object
@@ -47,6 +47,8 @@ ap.add_argument("--chunk-size", type=int, default=512,
 ap.add_argument("--scipy-samples", type=int, default=10,
                 help="rollouts of the SciPy loop timed for the ensemble rows (it is linear)")
 ap.add_argument("--out", help="also write the JSON here (atomically)")
+ap.add_argument("--form", default="arrays", choices=("arrays", "scalar"),
+                help="jaxtruck's vector field form (TractorSemitrailer(form=...); default arrays)")
 ap.add_argument("--float32", action="store_true",
                 help="run in float32 (default float64; the float32 case then is skipped)")
 ap.add_argument("--save", help=argparse.SUPPRESS)  # child: write its window states here
@@ -91,7 +93,7 @@ V = 50 / 3.6
 DELTA, T_RAMP, T_END, DT_SAVE = np.radians(8.0), 5.0, 5.0, 0.05
 TS = np.linspace(0.0, T_END, int(round(T_END / DT_SAVE)) + 1)
 X0 = np.asarray(jt.straight_running(P, V))
-MODEL = jt.TractorSemitrailer()
+MODEL = jt.TractorSemitrailer(form=args.form)
 
 
 def balancing_slip() -> float:
@@ -155,7 +157,8 @@ def error(x, ref) -> float:
 
 RESULT = {"machine": machine(), "workload": {
     "scenario": "open-loop ramp steer 0 -> 8 deg over 5 s, 50 km/h", "kappa": KAPPA,
-    "saved_points": len(TS), "parameters": list(FREE), "spread": "+-15 % uniform"}}
+    "saved_points": len(TS), "parameters": list(FREE), "spread": "+-15 % uniform",
+    "form": args.form}}
 ref_fn = jt_single("dopri8", 1e-12)
 REF = None if args.float32 else np.asarray(ref_fn(P)[0])  # (a float32 run has no reference)
 if cb is not None and REF is not None:
@@ -503,6 +506,8 @@ def case_float32():
                "--repeats", str(args.repeats), "--devices", str(args.devices)]
         cmd += ["--ynn-dots"] if args.ynn_dots else []
         cmd += ["--fusion-emitters"] if args.fusion_emitters else []
+        cmd += ["--multi-output-fusion"] if args.multi_output_fusion else []
+        cmd += ["--form", args.form]
         proc = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
         if proc.returncode != 0:
             return {"failed": proc.stderr[-2000:]}
@@ -556,8 +561,9 @@ def case_compile_cache():
             # one device, the YNNPACK and emitter settings of this run
             from jaxtruck._host import host_flags
 
-            e = dict(os.environ, XLA_FLAGS=host_flags(ynn_dots=args.ynn_dots, flags="",
-                                                      fusion_emitters=args.fusion_emitters))
+            e = dict(os.environ, XLA_FLAGS=host_flags(
+                ynn_dots=args.ynn_dots, flags="", fusion_emitters=args.fusion_emitters,
+                multi_output_fusion=args.multi_output_fusion))
             e.update(env)
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                   env=e)
