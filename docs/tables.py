@@ -10,7 +10,13 @@
 - `docs/data/bench-env.json`: written by `python benchmarks/bench_env.py --out FILE`;
 - `docs/data/learn-apg.json`: written by `jaxtruck learn --summary FILE`;
 - `docs/data/learn-compare.json`: written by `python benchmarks/learn_compare.py --out FILE`;
-- `docs/data/bench-stages.json`: written by `python benchmarks/bench_stages.py --out FILE`.
+- `docs/data/bench-stages.json`: written by `python benchmarks/bench_stages.py --out FILE`;
+- `docs/data/bench-form.json`, `bench-form-mof-mlir.json`: written by
+  `python benchmarks/bench_form.py --out FILE`, with XLA's settings of `configure_host` and
+  with `--fusion-emitters --multi-output-fusion`;
+- `docs/data/bench-suite-forward-default.json`, `bench-suite-forward-scalar.json`: written by
+  `python benchmarks/run.py --cases window,throughput --out FILE`, the second with
+  `--form scalar --fusion-emitters --multi-output-fusion`.
 
 Each table says which file and which command its numbers come from. The site's build hook
 (`docs/hooks.py`) puts a table where a page has the line `<!-- generated: NAME -->`;
@@ -37,6 +43,10 @@ BENCH_ENV = DATA / "bench-env.json"
 LEARN_APG = DATA / "learn-apg.json"
 LEARN_COMPARE = DATA / "learn-compare.json"
 BENCH_STAGES = DATA / "bench-stages.json"
+BENCH_FORM = DATA / "bench-form.json"
+BENCH_FORM_MOF = DATA / "bench-form-mof-mlir.json"
+SUITE_FORWARD = (DATA / "bench-suite-forward-default.json",
+                 DATA / "bench-suite-forward-scalar.json")
 
 
 @cache
@@ -255,6 +265,82 @@ def rk4_unroll() -> str:
                       f"{m['devices']} host devices; the stages written out; run times are "
                       f"medians of interleaved calls.*",
                       _source(BENCH_STAGES, m["command"], m["date"])])
+
+
+def _form_cases(d: dict) -> list[tuple[str, dict]]:
+    """(name, row of the two forms) of each timed case of a `bench_form.py` JSON."""
+    out = []
+    for tyre, c in d["cases"].items():
+        for n, by in c["window"].items():
+            for kind, r in by.items():
+                out.append((f"{tyre}: window, N = {_g(int(n), 3)}, {kind}", r))
+        out += [(f"{tyre}: one rollout (Tsit5)", c["sensitivities"]["rollout"]),
+                (f"{tyre}: six sensitivities (jacfwd)", c["sensitivities"]["jacfwd"]),
+                (f"{tyre}: reverse-mode gradient", c["gradient"])]
+    return out
+
+
+def vector_field_forms() -> str:
+    """The scalar form against the array form, with XLA's settings of `configure_host` and
+    with the MLIR emitters and multi-output fusion; each ratio within its own run."""
+    runs = [_load(BENCH_FORM), _load(BENCH_FORM_MOF)]
+    rows = []
+    for (name, a), (_, b) in zip(*(_form_cases(d) for d in runs)):
+        rows.append([name] + [f"{_ms(r['arrays']['median_s'])} / {_ms(r['scalar']['median_s'])}"
+                              f" = {_g(r['scalar']['over_first']['run'], 2)}"
+                              for r in (a, b)]
+                    + [f"{_g(r['arrays']['compile_s'], 2)} / {_g(r['scalar']['compile_s'], 2)}"
+                       for r in (a, b)])
+    head = ["case", "run [ms], arrays / scalar: default", "same: MLIR emitters + MOF",
+            "compile [s]: default", "compile [s]: MLIR emitters + MOF"]
+    counts = []
+    tyre = next(iter(runs[0]["cases"]))
+    for label, key, per in ((f"{tyre}: flops per sample (XLA's count), batch of 100", "flops",
+                             100),
+                            (f"{tyre}: fused kernels per evaluation, batch of 100", "fusions",
+                             1)):
+        cells = []
+        for d in runs:
+            c = next(iter(d["cases"].values()))["per_call"]
+            cells.append(f"{_g(c['arrays']['batch_100'][key] / per, 4)} / "
+                         f"{_g(c['scalar']['batch_100'][key] / per, 4)}")
+        counts.append([label, *cells, "", ""])
+    m = runs[0]["machine"]
+    return "\n".join([_table(head, counts + rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}, "
+                      f"{m['devices']} host devices; run times are medians of interleaved "
+                      f"calls; MOF: multi-output fusion.*",
+                      _source(BENCH_FORM, m["command"], m["date"]),
+                      _source(BENCH_FORM_MOF, runs[1]["machine"]["command"],
+                              runs[1]["machine"]["date"])])
+
+
+def forward_setting() -> str:
+    """The suite's window and throughput against the CasADi C map: the default settings, and
+    the scalar form with XLA's MLIR emitters and multi-output fusion (two runs, back to
+    back; each ratio within its run)."""
+    rows = []
+    for path in SUITE_FORWARD:
+        d = _load(path)
+        w = d["window"]
+        ndev = d["machine"]["devices"]
+        jt_w = w[f"jaxtruck rk4-scan 0.05, {ndev} device(s)"]
+        c_w = w["casadi rk4-c dt 0.05, map 2 threads"]
+        setting = ("scalar form, MLIR emitters, multi-output fusion"
+                   if d["workload"].get("form") == "scalar" else "array form, defaults")
+        rows.append([setting, _ms(jt_w["median_s"]), _ms(c_w["median_s"]),
+                     _g(c_w["median_s"] / jt_w["median_s"], 3),
+                     *(_g(r["ratio_jaxtruck_over_casadi"], 3)
+                       for r in d["throughput"].values())])
+    sizes = list(_load(SUITE_FORWARD[0])["throughput"])
+    head = ["setting", "window, RK4 scan [ms]", "window, C map [ms]", "C map / jaxtruck",
+            *(f"throughput / C map, N = {_g(int(n), 3)}" for n in sizes)]
+    m = _load(SUITE_FORWARD[0])["machine"]
+    return "\n".join([_table(head, rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}, "
+                      f"{m['devices']} host devices; medians.*",
+                      *(_source(p, _load(p)["machine"]["command"], _load(p)["machine"]["date"])
+                        for p in SUITE_FORWARD)])
 
 
 def learn_apg() -> str:
@@ -479,6 +565,8 @@ TABLES: dict[str, Callable[[], str]] = {
     "learn-compare": learn_compare,
     "rk4-stages": bench_stages,
     "rk4-unroll": rk4_unroll,
+    "vector-field-forms": vector_field_forms,
+    "forward-setting": forward_setting,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
     "bench-single-matched": bench_single_matched,
