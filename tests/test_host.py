@@ -76,7 +76,8 @@ def test_configured_process_gets_its_devices_and_the_same_states(tmp_path):
     np.testing.assert_allclose(child["x"], x, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("flags", ["", f"{EXTRA_FLAG}={MOF_OPTION}"],
+@pytest.mark.parametrize("flags", ["", pytest.param(f"{EXTRA_FLAG}={MOF_OPTION}",
+                                                    marks=pytest.mark.extended)],
                          ids=["XLA's defaults", "multi-output fusion"])
 def test_the_cli_settings_change_no_state(tmp_path, flags):
     """The CPU-backend settings of `configure_host` (which the test session uses), and its

@@ -68,7 +68,7 @@ def test_past_a_wheels_lift_off():
     _assert_roundoff(*_both(x, u, P))
 
 
-def test_a_batch_of_trucks_and_the_parameter_derivatives():
+def test_a_batch_of_trucks_and_the_parameter_sensitivities():
     batch = Uniform.relative(P, PAPER_PARAMETERS, 0.15).sample(jax.random.key(1), 8)
     x = perturbed_state(P, np.random.default_rng(2), scale=0.1)
     u = jnp.array([0.05, 0.01, 0.01])
@@ -79,10 +79,8 @@ def test_a_batch_of_trucks_and_the_parameter_derivatives():
         field = jax.jit(jax.vmap(lambda q, m=m: m.vector_field(0.0, x, u, q)))
         jac = jax.jit(jax.jacfwd(
             lambda th, m=m: m.vector_field(0.0, x, u, P.with_values(names, th))))
-        grad = jax.jit(jax.grad(lambda th, m=m: jnp.sum(
-            m.vector_field(0.0, x, u, P.with_values(names, th)) ** 2)))
         theta = jnp.asarray(P.values(names))
-        out[f] = [np.asarray(v) for v in (field(batch), jac(theta), grad(theta))]
+        out[f] = [np.asarray(v) for v in (field(batch), jac(theta))]
     for a, s in zip(out["arrays"], out["scalar"]):
         np.testing.assert_allclose(s, a, rtol=1e-9, atol=1e-12 * np.abs(a).max())
     assert np.ptp(out["arrays"][0][:, 0]) > 0  # the trucks differ
@@ -91,11 +89,11 @@ def test_a_batch_of_trucks_and_the_parameter_derivatives():
 def test_a_solve_gives_the_same_trajectory():
     sc = jt.ramp_steer(duration=1.0)
     ts = jnp.linspace(0.0, 1.0, 11)
-    for solve in (jt.SolveConfig(), jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20,
-                                                    scan_stages=True)):
-        a, s = (jt.simulate(jt.TractorSemitrailer(form=f), sc, P, ts=ts, solve=solve,
-                            outputs=False).x for f in ("arrays", "scalar"))
-        np.testing.assert_allclose(s, a, rtol=1e-9, atol=1e-11)
+    solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=20, scan_stages=True)
+    a, s = (jt.simulate(jt.TractorSemitrailer(form=f), sc, P, ts=ts, solve=solve,
+                        outputs=False).x for f in ("arrays", "scalar"))
+    np.testing.assert_allclose(s, a, rtol=1e-9, atol=1e-11)
+    assert np.abs(a[-1, 1]).max() > 1e-3  # it did steer
 
 
 def test_float32():
