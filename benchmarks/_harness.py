@@ -73,6 +73,16 @@ def machine() -> dict:
     }
 
 
+def xla_cost(fn, *args) -> dict:
+    """XLA's count for one call of `fn(*args)`, compiled: flops, transcendentals and fused
+    kernels (the `fusion` instructions of the compiled module)."""
+    c = jax.jit(fn).lower(*args).compile()
+    ca = c.cost_analysis()
+    ca = ca[0] if isinstance(ca, list) else ca
+    return {"flops": ca.get("flops"), "transcendentals": ca.get("transcendentals"),
+            "fusions": c.as_text().count(" fusion(")}
+
+
 def compile_and_first(fn, *args) -> tuple[float, object]:
     """Seconds of the first call (trace + compile + one run) and its result."""
     t0 = time.perf_counter()

@@ -50,7 +50,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import diffrax as dfx
 import jax.numpy as jnp
-from _harness import compare, emit, machine
+from _harness import compare, emit, machine, xla_cost
 
 import jaxtruck as jt
 from jaxtruck.uncertainty import PAPER_PARAMETERS, Uniform, rollout
@@ -86,15 +86,9 @@ def per_call(tyre):
     for f in FORMS:
         m = jt.TractorSemitrailer(tyre=TYRES[tyre](), form=f)
         fn = lambda x, u, q, m=m: m.vector_field(0.0, x, u, q)
-        row = {}
-        for name, g, xs in (("single", fn, x),
-                            ("batch_100", jax.vmap(fn, (0, None, None)), jnp.tile(x, (100, 1)))):
-            c = jax.jit(g).lower(xs, u, P).compile()
-            ca = c.cost_analysis()
-            ca = ca[0] if isinstance(ca, list) else ca
-            row[name] = {"flops": ca.get("flops"), "transcendentals": ca.get("transcendentals"),
-                         "fusions": c.as_text().count(" fusion(")}
-        out[f] = row
+        out[f] = {"single": xla_cost(fn, x, u, P),
+                  "batch_100": xla_cost(jax.vmap(fn, (0, None, None)), jnp.tile(x, (100, 1)),
+                                        u, P)}
     return out
 
 

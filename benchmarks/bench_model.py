@@ -34,7 +34,7 @@ import jax
 jax.config.update("jax_enable_x64", not args.float32)
 import equinox as eqx
 import jax.numpy as jnp
-from _harness import compile_and_first, emit, interleaved, machine
+from _harness import compile_and_first, emit, interleaved, machine, xla_cost
 
 import jaxtruck as jt
 from jaxtruck.model import SL_RATES
@@ -68,11 +68,7 @@ def main():
     cost = {}
     for name, fn in (("production", jt.rhs),
                      ("baseline_ad", lambda x, u, q: ADModel().vector_field(0.0, x, u, q))):
-        c = jax.jit(fn).lower(x0, u0, p).compile()
-        ca = c.cost_analysis()
-        ca = ca[0] if isinstance(ca, list) else ca
-        cost[name] = {"flops": ca.get("flops"), "transcendentals": ca.get("transcendentals"),
-                      "fusions": c.as_text().count(" fusion(")}
+        cost[name] = xla_cost(fn, x0, u0, p)
 
     # perturbed trailer parameters: the paper's six, U(mu -+ 10 % mu)
     names = ["trailer.m", "trailer.h", "trailer.Ixx", "trailer.Izz", "axles.trailer.C_alpha",

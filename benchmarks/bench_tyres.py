@@ -34,7 +34,7 @@ import jax
 jax.config.update("jax_enable_x64", not args.float32)
 import equinox as eqx
 import jax.numpy as jnp
-from _harness import compile_and_first, emit, interleaved, machine
+from _harness import compile_and_first, emit, interleaved, machine, xla_cost
 
 import jaxtruck as jt
 
@@ -56,12 +56,7 @@ def main():
     cost, cases, steps = {}, {}, {}
     for name, tyre in TYRES.items():
         model = jt.TractorSemitrailer(tyre=tyre)
-        c = jax.jit(lambda x, u, q, m=model: m.vector_field(0.0, x, u, q)).lower(x0, u0, p)
-        c = c.compile()
-        ca = c.cost_analysis()
-        ca = ca[0] if isinstance(ca, list) else ca
-        cost[name] = {"flops": ca.get("flops"), "transcendentals": ca.get("transcendentals"),
-                      "fusions": c.as_text().count(" fusion(")}
+        cost[name] = xla_cost(lambda x, u, q, m=model: m.vector_field(0.0, x, u, q), x0, u0, p)
         cases[f"window_{name}"] = (
             lambda q, m=model: jt.simulate(m, sc, q, outputs=False, validate=False).x, (p,))
         cases[f"increasing_curve_{name}"] = (
