@@ -7,6 +7,7 @@ the command line on the overtake."""
 import dataclasses
 import json
 import math
+import warnings
 
 import equinox as eqx
 import jax
@@ -182,6 +183,39 @@ def test_every_plan_keeps_its_bounds_and_one_at_the_lowest_speed_can_speed_up():
     dv = jax.grad(lambda t: pl.plan(t, 5.0, 0.0, 12.5).speed[1])(th)[0, 0]
     s = jax.nn.sigmoid(th[0, 0])
     np.testing.assert_allclose(dv, 0.5 * s * (1 - s) * pl.interval, rtol=1e-12)
+
+
+def test_the_table_of_plants_that_never_complete_is_nan_without_a_warning():
+    """A method with which no plant reaches the route's end (a short run) has no completion
+    time or mean speed: NaN in the table, and the targets say it does not complete in time;
+    NumPy's empty-slice warning is not printed."""
+    from jaxtruck.safety import Outcome, PlanningComparison
+
+    def outcome(t_complete):
+        p = len(t_complete)
+        return Outcome(t_complete=np.array(t_complete), peak=np.full((p, 4), 0.5),
+                       peak_roll_s=np.full(p, 0.01), oscillations=np.zeros(p),
+                       lane_events=np.zeros(p), min_speed=np.full(p, 10.0),
+                       failed=np.zeros(p, bool))
+
+    methods = ("none", "rule", "plan-speed-offset")
+    times = {"none": [20.0, 21.0], "rule": [22.0, 24.0], "plan-speed-offset": [np.nan] * 2}
+    per = lambda v: {m: np.full(2, v) for m in methods}  # noqa: E731
+    cmp = PlanningComparison(
+        outcomes={m: outcome(times[m]) for m in methods}, margin_s=per(0.1), margin_t=per(0.2),
+        mean_speed={m: 200.0 / np.array(times[m]) for m in methods}, runs={},
+        values=np.zeros((2, 1)), names=("trailer.h",), scenario="increasing-curve",
+        methods=methods)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rows = dict(cmp.table())
+        checks = cmp.checks()
+    assert rows["time to complete, mean [s]"][:2] == [20.5, 23.0]
+    assert math.isnan(rows["time to complete, mean [s]"][2])
+    assert math.isnan(rows["mean speed, mean [km/h]"][2])
+    assert rows["plants that completed the route [%]"] == [100.0, 100.0, 0.0]
+    assert checks["trailer inside its lane on every plant"]
+    assert not checks["completes no later than the rule"]
 
 
 def test_settings_are_checked_with_units():

@@ -52,6 +52,9 @@ class PlanningComparison(eqx.Module):
         def pct(v):
             return 100.0 * float(np.mean(v[ok])) if ok.any() else math.nan
 
+        def finite(f, v):  # NaN, without NumPy's warning, where no plant has a value
+            return f(v) if np.isfinite(v).any() else math.nan
+
         def row(name, f):
             return name, [float(f(m)) for m in self.methods]
 
@@ -72,9 +75,12 @@ class PlanningComparison(eqx.Module):
             row("peak |LTR| / limit, max [-]", lambda m: np.max(o[m].peak[ok, 2])),
             row("plants that completed the route [%]",
                 lambda m: pct(np.isfinite(o[m].t_complete))),
-            row("time to complete, mean [s]", lambda m: np.nanmean(o[m].t_complete[ok])),
-            row("time to complete, max [s]", lambda m: np.nanmax(o[m].t_complete[ok])),
-            row("mean speed, mean [km/h]", lambda m: 3.6 * np.nanmean(self.mean_speed[m][ok])),
+            row("time to complete, mean [s]",
+                lambda m: finite(np.nanmean, o[m].t_complete[ok])),
+            row("time to complete, max [s]",
+                lambda m: finite(np.nanmax, o[m].t_complete[ok])),
+            row("mean speed, mean [km/h]",
+                lambda m: 3.6 * finite(np.nanmean, self.mean_speed[m][ok])),
             row("lowest speed, mean [km/h]", lambda m: 3.6 * np.mean(o[m].min_speed[ok])),
         ]
 
