@@ -13,6 +13,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 import jaxtruck as jt
@@ -23,6 +24,7 @@ from jaxtruck.safety import (
     Context,
     OnlinePlanner,
     Plan,
+    PlanRisk,
     RobustPlanner,
     cvar,
     decide,
@@ -183,6 +185,53 @@ def test_every_plan_keeps_its_bounds_and_one_at_the_lowest_speed_can_speed_up():
     dv = jax.grad(lambda t: pl.plan(t, 5.0, 0.0, 12.5).speed[1])(th)[0, 0]
     s = jax.nn.sigmoid(th[0, 0])
     np.testing.assert_allclose(dv, 0.5 * s * (1 - s) * pl.interval, rtol=1e-12)
+
+
+def _stand_in(calls, bound):
+    """A stand-in for the plan's risk: objective sum (theta - 1)^2, excess theta[0, 0] -
+    `bound` where positive; `calls` counts the traces."""
+    def evaluate(planner, ctx, theta):
+        calls.append(1)
+        excess = jnp.maximum(theta[0, 0] - bound, 0.0)
+        pr = PlanRisk(risk=jnp.full(5, excess), peak=jnp.zeros((1, 5)),
+                      progress=jnp.zeros(()), ok=jnp.ones(1, bool))
+        return jnp.sum((theta - 1.0) ** 2), (pr, excess)
+    return evaluate
+
+
+@pytest.mark.parametrize("bound", [np.inf, 0.6, -1.0])
+def test_a_decision_traces_one_gradient_and_keeps_the_best_candidate(monkeypatch, bound):
+    """Against an independent loop of Adam steps on a stand-in risk: every iterate and the
+    fallback are the candidates, a safe one beats an unsafe one, then the lower objective;
+    the start's risk is the fallback's. The traces do not grow with the iterations (one
+    gradient for all of them: the compile time of a decision does not either)."""
+    from jaxtruck.safety import _plan_search
+
+    pl = RobustPlanner(learning_rate=0.3)
+    theta0 = jnp.zeros((2, pl.knots - 1))
+    fallback = jnp.full((2, pl.knots - 1), 0.5)
+    ctx = Context(None, None, None, None, None, jnp.asarray(V), jnp.asarray(0.0), None, None,
+                  None, jnp.asarray(V), V)
+    traces = []
+    for n in (2, 6):
+        calls = []
+        monkeypatch.setattr(_plan_search, "_evaluate", _stand_in(calls, bound))
+        dec = decide(pl, ctx, theta0, iterations=n, fallback=fallback)
+        traces.append(len(calls))
+        # the reference: plain Adam in Python, the candidates ranked by the documented rule
+        opt = optax.adam(0.3)
+        th, state, cands = np.asarray(theta0), opt.init(theta0), [np.asarray(fallback)]
+        for _ in range(n):
+            cands.append(np.asarray(th))
+            g = 2.0 * (th - 1.0)
+            upd, state = opt.update(g, state, th)
+            th = np.asarray(optax.apply_updates(th, upd))
+        key = [(c[0, 0] > bound, float(np.sum((c - 1.0) ** 2))) for c in cands]
+        best = cands[min(range(len(cands)), key=lambda i: key[i])]
+        np.testing.assert_allclose(dec.theta, best, rtol=1e-12)
+        assert int(dec.iterations) == n and bool(dec.safe) == (best[0, 0] <= bound)
+        np.testing.assert_allclose(dec.risk_start.risk, max(0.5 - bound, 0.0))
+    assert traces == [2, 2]  # the fallback's evaluation and the one gradient
 
 
 def test_the_table_of_plants_that_never_complete_is_nan_without_a_warning():

@@ -111,7 +111,8 @@ class OnlinePlanner:
                                   f"out of time: no iteration fits in {self.budget:g} s "
                                   f"(one takes {self.iteration_seconds:.3g} s); kept the "
                                   f"last plan, moved on, with its fail-safe braking")
-        search = self._run(self._start, ctx, theta, fallback)
+        search = self._start(self.planner, ctx, theta, fallback)
+        search = self._run(self._step, ctx, search)  # the first iteration always runs
         while int(search.n) < wanted and self.iteration_seconds <= left():
             search = self._run(self._step, ctx, search)
         dec = self._result(self.planner, ctx, search)

@@ -82,25 +82,22 @@ def _better(cand, best):
 
 
 def search_start(planner: RobustPlanner, ctx: Context, theta0, fallback=None) -> Search:
-    """The first iteration from `theta0`: its gradient step, and `theta0` as the first
-    candidate, beside the `fallback` plan's theta when given (evaluated, not stepped from;
-    its risk is then the start's). Traceable."""
-    theta1, state, cand = _gradient_step(planner, ctx, theta0,
-                                         optax.adam(planner.learning_rate).init(theta0))
-    best, start = cand, cand[1]
-    if fallback is not None:
-        cost, (pr, excess) = _evaluate(planner, ctx, fallback)
-        fb = (fallback, pr, cost, excess)
-        best = jax.tree.map(lambda a, b: jnp.where(_better(fb, cand), a, b), fb, cand)
-        start = pr
-    return Search(jnp.asarray(theta1), state, best, start, jnp.asarray(1))
+    """The search before its first iteration: Adam's state at `theta0`, and the `fallback`
+    plan's theta (default `theta0`) evaluated as the first candidate, not stepped from; its
+    risk is the start's. Traceable."""
+    fallback = theta0 if fallback is None else fallback
+    cost, (pr, excess) = _evaluate(planner, ctx, fallback)
+    return Search(jnp.asarray(theta0), optax.adam(planner.learning_rate).init(theta0),
+                  (fallback, pr, cost, excess), pr, jnp.asarray(0))
 
 
 def search_step(planner: RobustPlanner, ctx: Context, search: Search) -> Search:
-    """One more iteration: the current iterate becomes a candidate, Adam steps on."""
+    """One iteration: a gradient step from the current iterate, which becomes a candidate
+    (the first replaces the fallback unless the fallback is better). Every iteration is the
+    same function, so a decision traces and compiles one gradient."""
     theta, state, cand = _gradient_step(planner, ctx, search.theta, search.state)
-    best = jax.tree.map(lambda a, b: jnp.where(_better(cand, search.best), a, b), cand,
-                        search.best)
+    take = jnp.where(search.n == 0, ~_better(search.best, cand), _better(cand, search.best))
+    best = jax.tree.map(lambda a, b: jnp.where(take, a, b), cand, search.best)
     return Search(jnp.asarray(theta), state, best, search.start, search.n + 1)
 
 
@@ -120,5 +117,5 @@ def decide(planner: RobustPlanner, ctx: Context, theta0, iterations: int | None 
     n_iter = max(planner.iterations if iterations is None else iterations, 1)
     search = search_start(planner, ctx, theta0, fallback)
     search, _ = jax.lax.scan(lambda s, _: (search_step(planner, ctx, s), None), search, None,
-                             length=n_iter - 1)
+                             length=n_iter)
     return search_result(planner, ctx, search)
