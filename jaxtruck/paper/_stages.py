@@ -114,8 +114,9 @@ def estimation_study(params: TruckParams, sizes: Sizes, *, seed: int = 0,
 STAGES: Sequence[str] = ("sensitivity", "prediction_increasing-curve", "prediction_overtake",
                          "adaptation", "estimation", "limits", "planning")
 # the order to start them in, the longest first (measured at the quick size)
-STAGES_BY_COST: Sequence[str] = ("planning", "estimation", "prediction_increasing-curve",
-                                 "adaptation", "limits", "sensitivity", "prediction_overtake")
+STAGES_BY_COST: Sequence[str] = ("planning", "adaptation", "estimation",
+                                 "prediction_increasing-curve", "limits", "sensitivity",
+                                 "prediction_overtake")
 
 
 def run_stage(name: str, params: TruckParams, sizes: Sizes,
