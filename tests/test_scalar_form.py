@@ -93,7 +93,7 @@ def test_a_solve_gives_the_same_trajectory():
     a, s = (jt.simulate(jt.TractorSemitrailer(form=f), sc, P, ts=ts, solve=solve,
                         outputs=False).x for f in ("arrays", "scalar"))
     np.testing.assert_allclose(s, a, rtol=1e-9, atol=1e-11)
-    assert np.abs(a[-1, 1]).max() > 1e-3  # it did steer
+    assert abs(float(a[-1, 1])) > 1e-3  # it did steer: a lateral speed vy [m/s]
 
 
 def test_float32():
