@@ -52,6 +52,12 @@ markdown_extensions:
       base_path: ["."]
       check_paths: true
 
+extra:
+  # the notebooks are executed at build time (docs/hooks.py, several at once), so the rendered
+  # examples show their output and a notebook that fails fails the build;
+  # JAXTRUCK_DOCS_EXECUTE=false renders them without running
+  execute_notebooks: !ENV [JAXTRUCK_DOCS_EXECUTE, true]
+
 extra_css:
   - stylesheets/extra.css
 
@@ -63,9 +69,8 @@ plugins:
   - search
   - mkdocs-jupyter:
       include: ["*.ipynb"]
-      # executed at build time, so the rendered examples show their output and a notebook
-      # that fails fails the build; JAXTRUCK_DOCS_EXECUTE=false renders them without running
-      execute: !ENV [JAXTRUCK_DOCS_EXECUTE, true]
+      # docs/hooks.py executes the notebooks (extra.execute_notebooks), this renders them
+      execute: false
       allow_errors: false
       include_source: true
   - mkdocstrings:

@@ -3,18 +3,24 @@
 - the API reference pages (`api/<subpackage>.md`, `api/jaxtruck.md`) are made from the public
   names each subpackage exports, grouped by the module that defines them, each rendered from
   its docstring by mkdocstrings;
-- the notebooks of `notebooks/` become the pages `examples/<name>.ipynb` (mkdocs-jupyter
-  renders them, executed at build time);
+- the notebooks of `notebooks/` become the pages `examples/<name>.ipynb`, executed at build
+  time (unless `extra.execute_notebooks` is false) several at once, one kernel per core, since
+  a notebook's run is mostly single-threaded compilation; mkdocs-jupyter renders the executed
+  copies;
 - a line `<!-- generated: NAME -->` is replaced by the table `NAME` of `docs/tables.py`, made
   from the committed JSON in `docs/data/` (an unknown name fails the build);
 - the figures of `FIGURES` (`assets/generated/<name>.png`) are drawn from the same JSON by
   jaxtruck's plotting functions, so that no figure is committed.
 """
 
+import concurrent.futures
 import importlib
 import inspect
+import os
 import re
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import griffe
@@ -176,6 +182,45 @@ FIGURES = {"learning-apg-ppo": _learning_figure}
 """The figures made at build time: name -> a function returning PNG bytes."""
 
 
+def _execute(nb: Path, out: Path) -> Path:
+    """Run the notebook `nb` in its own directory and write the executed copy into `out`;
+    a cell that raises fails the build, naming the notebook and the cell's error."""
+    import nbclient
+    import nbformat
+
+    notebook = nbformat.read(nb, as_version=4)
+    client = nbclient.NotebookClient(notebook, timeout=None, allow_errors=False,
+                                     resources={"metadata": {"path": str(nb.parent)}})
+    try:
+        client.execute()
+    except nbclient.exceptions.CellExecutionError as err:
+        raise PluginError(f"notebooks/{nb.name}: a cell raised\n{err}") from None
+    path = out / nb.name
+    nbformat.write(notebook, path)
+    return path
+
+
+_EXECUTED: list[Path] = []  # the temporary folders of executed notebooks, removed after a build
+
+
+def notebooks(config) -> list[Path]:
+    """The notebooks' sources, or their executed copies when `extra.execute_notebooks` is
+    true, run one kernel per core (at most)."""
+    sources = sorted((ROOT / "notebooks").glob("*.ipynb"))
+    if not config["extra"].get("execute_notebooks", True):
+        return sources
+    out = Path(tempfile.mkdtemp(prefix="jaxtruck-notebooks-"))
+    _EXECUTED.append(out)
+    jobs = max(1, min(os.cpu_count() or 1, len(sources)))
+    with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
+        return list(pool.map(lambda nb: _execute(nb, out), sources))
+
+
+def on_post_build(config) -> None:
+    while _EXECUTED:
+        shutil.rmtree(_EXECUTED.pop(), ignore_errors=True)
+
+
 @event_priority(100)  # before mkdocs-jupyter wraps the notebooks' files
 def on_files(files: Files, config) -> Files:
     pkg = _package()
@@ -183,7 +228,7 @@ def on_files(files: Files, config) -> Files:
     pages["api/jaxtruck.md"] = package_page(pkg)
     for uri, text in pages.items():
         files.append(File.generated(config, uri, content=text))
-    for nb in sorted((ROOT / "notebooks").glob("*.ipynb")):
+    for nb in notebooks(config):
         files.append(File.generated(config, f"examples/{nb.name}", abs_src_path=str(nb)))
     for name, draw in FIGURES.items():
         files.append(File.generated(config, f"assets/generated/{name}.png", content=draw()))
