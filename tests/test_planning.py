@@ -234,6 +234,36 @@ def test_a_decision_traces_one_gradient_and_keeps_the_best_candidate(monkeypatch
     assert traces == [2, 2]  # the fallback's evaluation and the one gradient
 
 
+def test_planners_differing_in_indicators_and_offset_share_one_compilation():
+    """The speed-only planner of a comparison (the rollover indicators, no offset) and the
+    full one differ only in what `shared` holds as an array: in that form a jitted function
+    of the planner traces once for both, and each keeps its own plan and objective exactly
+    (no offset past the one in force; only the constraining risks count above the target)."""
+    full = RobustPlanner()
+    speed = dataclasses.replace(full, plan_offset=False, indicators=("roll_t", "roll_s", "ltr"))
+    theta = jnp.array([[0.3, -0.2, 1.0, 0.0, -1.5], [0.4, -0.7, 0.2, 1.1, 0.0]])
+    pr = PlanRisk(risk=jnp.array([0.95, 0.5, 0.92, 0.97, 0.99]), peak=jnp.zeros((1, 5)),
+                  progress=jnp.asarray(40.0), ok=jnp.ones(1, bool))
+    traces = []
+
+    @eqx.filter_jit
+    def run(planner):
+        traces.append(1)
+        plan = planner.plan(theta, jnp.asarray(V), jnp.asarray(0.2), jnp.asarray(V + 2.0))
+        return plan.speed, plan.offset, planner.objective(plan, pr, V)
+
+    out = {}
+    for name, pl in (("speed", speed), ("full", full)):
+        out[name] = run(pl.shared())
+        jax.tree.map(np.testing.assert_array_equal, out[name], run(pl))
+    assert len(traces) == 3  # each plain planner, and the shared form once for both
+    np.testing.assert_array_equal(out["speed"][1], [0.2, 0, 0, 0, 0, 0])
+    np.testing.assert_allclose(out["full"][1][1:], full.offset_max * np.tanh(theta[1]),
+                               rtol=1e-12)  # offset_max tanh(theta)
+    np.testing.assert_allclose(out["speed"][2][1], 0.05, rtol=1e-12)  # roll_t: 0.95 - 0.9
+    np.testing.assert_allclose(out["full"][2][1], 0.09, rtol=1e-12)  # lane_s: 0.99 - 0.9
+
+
 def test_the_table_of_plants_that_never_complete_is_nan_without_a_warning():
     """A method with which no plant reaches the route's end (a short run) has no completion
     time or mean speed: NaN in the table, and the targets say it does not complete in time;

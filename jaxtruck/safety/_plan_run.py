@@ -155,7 +155,9 @@ def plan_run(model: TractorSemitrailer, scenario: Scenario, plants: TruckParams,
     n_dev = 1 if mesh is None else mesh.size
     idx = np.minimum(np.arange(-(-n_plants // n_dev) * n_dev), n_plants - 1)
     batch = put_sharded(jax.tree.map(lambda a: np.asarray(a)[idx], plants), mesh)
-    out = to_host(_plan_batch(mesh, model, scenario, planner, nominal, bank, batch,
+    # planners that differ only in their indicators or in planning the offset (the speed-only
+    # and the full planner of a comparison) share one compilation
+    out = to_host(_plan_batch(mesh, model, scenario, planner.shared(), nominal, bank, batch,
                               jnp.asarray(scenario.route_end), jnp.asarray(v_max), v_ref,
                               n_decisions, solve))
     out = jax.tree.map(lambda a: np.asarray(a)[:n_plants], out)

@@ -43,6 +43,7 @@ of lowest penalised objective (when no plan is safe, the penalty trades the exce
 progress rather than stopping the truck).
 """
 
+import dataclasses
 import math
 from typing import Any, NamedTuple
 
@@ -126,7 +127,8 @@ class RobustPlanner(eqx.Module):
     - `v_ref` [m/s] (the scenario's top speed when None), `accel_ref` [m/s^2] (0.5),
       `offset_rate_ref` [m/s] (0.5), `comfort` (0.05), `centring` (0.01), `penalty` (1000);
     - `iterations` (8) Adam steps per decision at `learning_rate` (0.3, in theta);
-    - `rtol`, `atol`: the predictions' solver tolerances.
+    - `rtol`, `atol`: the predictions' solver tolerances;
+    - `switches`: None, or (set by `shared`) `indicators` and `plan_offset` as an array.
     """
 
     limits: Limits = eqx.field(default_factory=Limits)
@@ -157,6 +159,7 @@ class RobustPlanner(eqx.Module):
     learning_rate: float = eqx.field(static=True, default=0.3)
     rtol: float = eqx.field(static=True, default=1e-4)
     atol: float = eqx.field(static=True, default=1e-6)
+    switches: jax.Array | None = None
 
     def __check_init__(self):
         unknown = [i for i in self.indicators if i not in PLAN_INDICATORS]
@@ -198,7 +201,20 @@ class RobustPlanner(eqx.Module):
 
     def selected(self) -> jax.Array:
         """`(5,)` 1.0 for the constraining indicators, else 0.0."""
+        if self.switches is not None:
+            return self.switches[:-1]
         return jnp.array([float(i in self.indicators) for i in PLAN_INDICATORS])
+
+    def shared(self) -> "RobustPlanner":
+        """The same planner with its `indicators` and `plan_offset` held as an array
+        (`switches`) rather than in the compiled structure: planners that differ only in
+        those share one compilation (`plan_run` compiles its loop for this form), and each
+        decides as before."""
+        if self.switches is not None:
+            return self
+        return dataclasses.replace(self, indicators=PLAN_INDICATORS, plan_offset=True,
+                                   switches=jnp.append(self.selected(),
+                                                       float(self.plan_offset)))
 
     # -- the plan from theta ----------------------------------------------------------------
     def theta_hold(self, dtype: Any = float) -> jax.Array:
@@ -234,7 +250,9 @@ class RobustPlanner(eqx.Module):
             return v, v
 
         _, v = jax.lax.scan(up, v0, theta[0])
-        d = self.offset_max * jnp.tanh(theta[1]) * float(self.plan_offset)
+        gain = (float(self.plan_offset) if self.switches is None
+                else self.switches[-1].astype(theta.dtype))
+        d = self.offset_max * jnp.tanh(theta[1]) * gain
         return Plan(jnp.concatenate([jnp.reshape(v0, (1,)), v]),
                     jnp.concatenate([jnp.reshape(d0, (1,)), d]), spacing=self.interval)
 
@@ -287,7 +305,7 @@ class RobustPlanner(eqx.Module):
 
     def objective(self, plan: Plan, pr: PlanRisk, v_ref) -> tuple[jax.Array, jax.Array]:
         """(objective, the largest excess of a constraining risk over `target`)."""
-        excess = jnp.maximum(pr.risk - self.target, 0.0) * self.selected()
+        excess = jnp.maximum(pr.risk - self.target, 0.0) * self.selected().astype(pr.risk.dtype)
         acc = jnp.diff(plan.speed) / self.interval / self.accel_ref
         rate = jnp.diff(plan.offset) / self.interval / self.offset_rate_ref
         cost = (-pr.progress / (v_ref * self.horizon)
