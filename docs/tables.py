@@ -14,6 +14,7 @@
 - `docs/data/bench-form.json`, `bench-form-mof-mlir.json`: written by
   `python benchmarks/bench_form.py --out FILE`, with XLA's settings of `configure_host` and
   with `--fusion-emitters --multi-output-fusion`;
+- `docs/data/bench-layout.json`: written by `python benchmarks/bench_layout.py --out FILE`;
 - `docs/data/bench-suite-forward-default.json`, `bench-suite-forward-scalar.json`: written by
   `python benchmarks/run.py --cases window,throughput --out FILE`, the second with
   `--form scalar --fusion-emitters --multi-output-fusion`.
@@ -45,6 +46,7 @@ LEARN_COMPARE = DATA / "learn-compare.json"
 BENCH_STAGES = DATA / "bench-stages.json"
 BENCH_FORM = DATA / "bench-form.json"
 BENCH_FORM_MOF = DATA / "bench-form-mof-mlir.json"
+BENCH_LAYOUT = DATA / "bench-layout.json"
 SUITE_FORWARD = (DATA / "bench-suite-forward-default.json",
                  DATA / "bench-suite-forward-scalar.json")
 
@@ -315,6 +317,31 @@ def vector_field_forms() -> str:
                               runs[1]["machine"]["date"])])
 
 
+def batch_layout() -> str:
+    """The RK4 scan's carry with the samples first against samples last, and `rollout`, on the
+    window per form and N: run time and ratio to samples first."""
+    d = _load(BENCH_LAYOUT)
+    rows = []
+    for form, by in d["cases"].items():
+        for n, r in by.items():
+            first, last, roll = r["samples first"], r["samples last"], r["rollout"]
+            rows.append([form, _g(int(n), 3), _ms(first["median_s"]),
+                         _g(int(n) / first["median_s"], 3), _ms(last["median_s"]),
+                         _g(last["over_first"]["run"], 3), _ms(roll["median_s"]),
+                         _g(roll["over_first"]["run"], 3),
+                         f"{_g(last['max_state_difference'], 2)} / "
+                         f"{_g(roll['max_state_difference'], 2)}"])
+    head = ["form", "N", "samples first [ms]", "samples first [samples/s]",
+            "samples last [ms]", "last / first", "`rollout` [ms]", "`rollout` / first",
+            "state difference to first: last / `rollout`"]
+    m = d["machine"]
+    return "\n".join([_table(head, rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}, "
+                      f"{d['devices']} host devices, chunks of {d['chunk_size']} a device (N / "
+                      f"devices where fewer); run times are medians of interleaved calls.*",
+                      _source(BENCH_LAYOUT, m["command"], m["date"])])
+
+
 def forward_setting() -> str:
     """The suite's window and throughput against the CasADi C map: the default settings, and
     the scalar form with XLA's MLIR emitters and multi-output fusion (two runs, back to
@@ -566,6 +593,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "rk4-stages": bench_stages,
     "rk4-unroll": rk4_unroll,
     "vector-field-forms": vector_field_forms,
+    "batch-layout": batch_layout,
     "forward-setting": forward_setting,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
