@@ -212,8 +212,11 @@ def notebooks(config) -> list[Path]:
     out = Path(tempfile.mkdtemp(prefix="jaxtruck-notebooks-"))
     _EXECUTED.append(out)
     jobs = max(1, min(os.cpu_count() or 1, len(sources)))
+    # the last notebooks take longest (the planner's and the environment's gradients compile
+    # for minutes), so they start first and the shorter ones fill in beside them
     with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
-        return list(pool.map(lambda nb: _execute(nb, out), sources))
+        done = {nb: pool.submit(_execute, nb, out) for nb in reversed(sources)}
+        return [done[nb].result() for nb in sources]
 
 
 def on_post_build(config) -> None:

@@ -287,21 +287,29 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
     code = ("import jaxtruck.paper as p; "
             f"r = p.run({str(out)!r}, 'quick', ['prediction_overtake'], log=None); "
             "print(sorted(r.files), r.verdicts[-2]['verdict'])")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       timeout=600)  # the paper from Python
-    assert r.returncode == 0, r.stderr[-3000:]
-    assert "prediction_overtake.npz" in r.stdout and "not run" in r.stdout
+    # two one-stage runs, at once (each is mostly compilation on one core): the paper from
+    # Python into the same folder, and with the Magic Formula tyre against the linear run
+    (tmp_path / "linear.json").write_text(json.dumps(data))
+    out2 = tmp_path / "mf"
+    logs = [(tmp_path / f"{k}.out", tmp_path / f"{k}.err") for k in ("python", "mf")]
+    runs = []
+    for cmd, (o, e) in zip(([sys.executable, "-c", code],
+                            _cli("paper", "--quick", "--stages", "prediction_overtake",
+                                 "--tyres", "mf", "--baseline", str(tmp_path / "linear.json"),
+                                 "--out", str(out2))), logs):
+        with o.open("w") as fo, e.open("w") as fe:
+            runs.append(subprocess.Popen(cmd, stdout=fo, stderr=fe, text=True))
+    for r in runs:
+        r.wait(timeout=1200)
+    (py_out, py_err), (_, mf_err) = ((o.read_text(), e.read_text()) for o, e in logs)
+    assert runs[0].returncode == 0, py_err[-3000:]
+    assert "prediction_overtake.npz" in py_out and "not run" in py_out
     assert (out / "fig6_ot_predictions.png").stat().st_mtime_ns > before
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["fig6_ot_predictions.png", "fig6_ot_predictions.pdf", "prediction_overtake.npz",
          "report.md", "report.json"])
     # with the Magic Formula tyre, against the linear run: the report says what changed
-    (tmp_path / "linear.json").write_text(json.dumps(data))
-    out2 = tmp_path / "mf"
-    r = subprocess.run(_cli("paper", "--quick", "--stages", "prediction_overtake", "--tyres", "mf",
-                            "--baseline", str(tmp_path / "linear.json"), "--out", str(out2)),
-                       capture_output=True, text=True, timeout=1200)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert runs[1].returncode == 0, mf_err[-3000:]
     mf = json.loads((out2 / "report.json").read_text())
     assert mf["meta"]["tyres"] == "mf" and mf["meta"]["baseline"]["tyres"] == "linear"
     md = (out2 / "report.md").read_text()
