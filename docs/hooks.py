@@ -6,7 +6,7 @@
 - the notebooks of `notebooks/` become the pages `examples/<name>.ipynb`, executed at build
   time (unless `extra.execute_notebooks` is false) several at once, one kernel per core, since
   a notebook's run is mostly single-threaded compilation; mkdocs-jupyter renders the executed
-  copies;
+  copies (and offers them, with their outputs, for download);
 - a line `<!-- generated: NAME -->` is replaced by the table `NAME` of `docs/tables.py`, made
   from the committed JSON in `docs/data/` (an unknown name fails the build);
 - the figures of `FIGURES` (`assets/generated/<name>.png`) are drawn from the same JSON by
@@ -211,17 +211,29 @@ def notebooks(config) -> list[Path]:
         return sources
     out = Path(tempfile.mkdtemp(prefix="jaxtruck-notebooks-"))
     _EXECUTED.append(out)
-    jobs = max(1, min(os.cpu_count() or 1, len(sources)))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     # the last notebooks take longest (the planner's and the environment's gradients compile
-    # for minutes), so they start first and the shorter ones fill in beside them
-    with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
+    # for minutes), so they start first and the shorter ones fill in beside them; the first
+    # that fails ends the build, and the ones not started yet never start
+    pool = concurrent.futures.ThreadPoolExecutor(max(1, min(cores or 1, len(sources))))
+    try:
         done = {nb: pool.submit(_execute, nb, out) for nb in reversed(sources)}
+        finished, _ = concurrent.futures.wait(
+            done.values(), return_when=concurrent.futures.FIRST_EXCEPTION)
+        for future in finished:
+            future.result()  # raises the first failure, if any
         return [done[nb].result() for nb in sources]
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 def on_post_build(config) -> None:
     while _EXECUTED:
         shutil.rmtree(_EXECUTED.pop(), ignore_errors=True)
+
+
+def on_build_error(error) -> None:
+    on_post_build(None)
 
 
 @event_priority(100)  # before mkdocs-jupyter wraps the notebooks' files

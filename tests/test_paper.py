@@ -298,9 +298,14 @@ def test_quick_run_writes_every_figure_and_a_report_computed_from_the_run(tmp_pa
                                  "--tyres", "mf", "--baseline", str(tmp_path / "linear.json"),
                                  "--out", str(out2))), logs):
         with o.open("w") as fo, e.open("w") as fe:
-            runs.append(subprocess.Popen(cmd, stdout=fo, stderr=fe, text=True))
-    for r in runs:
-        r.wait(timeout=1200)
+            runs.append(subprocess.Popen(cmd, stdout=fo, stderr=fe))
+    try:
+        for r in runs:
+            r.wait(timeout=1200)
+    finally:
+        for r in runs:
+            if r.poll() is None:
+                r.kill()
     (py_out, py_err), (_, mf_err) = ((o.read_text(), e.read_text()) for o, e in logs)
     assert runs[0].returncode == 0, py_err[-3000:]
     assert "prediction_overtake.npz" in py_out and "not run" in py_out

@@ -262,6 +262,8 @@ def test_planners_differing_in_indicators_and_offset_share_one_compilation():
                                rtol=1e-12)  # offset_max tanh(theta)
     np.testing.assert_allclose(out["speed"][2][1], 0.05, rtol=1e-12)  # roll_t: 0.95 - 0.9
     np.testing.assert_allclose(out["full"][2][1], 0.09, rtol=1e-12)  # lane_s: 0.99 - 0.9
+    with pytest.raises(ParameterError, match="before shared"):  # no silent full planner
+        dataclasses.replace(full.shared(), plan_offset=False)
 
 
 def test_the_table_of_plants_that_never_complete_is_nan_without_a_warning():

@@ -166,6 +166,11 @@ class RobustPlanner(eqx.Module):
         if unknown or not self.indicators:
             raise ParameterError(f"RobustPlanner.indicators must be a non-empty selection of "
                                  f"{PLAN_INDICATORS}, got {self.indicators}")
+        if self.switches is not None and (self.indicators != PLAN_INDICATORS
+                                          or not self.plan_offset):
+            raise ParameterError("RobustPlanner.switches holds the indicators and the offset "
+                                 "(set by shared()): change them on the planner before "
+                                 "shared(), not after")
         if [i for i in self.tail_indicators if i not in PLAN_INDICATORS]:
             raise ParameterError(f"RobustPlanner.tail_indicators must be a selection of "
                                  f"{PLAN_INDICATORS}, got {self.tail_indicators}")
