@@ -8,7 +8,8 @@ step saved) over N sampled trucks, for each form of the vector field (`--forms
 arrays,scalar`) and each N of `--sizes`. Both layouts run the same chunks (`--chunk-size`
 samples of a device's share a compiled batch, a `lax.map` over them) on `--devices` host
 devices (`jax.shard_map` of the samples, as `rollout` splits them). `rollout` itself (chunks
-of 512 over all devices) is the third setting, for reference.
+of 512 over all devices), and beside it samples first with its states copied to the host
+(what `rollout` returns), are the other settings, for reference.
 
     python benchmarks/bench_layout.py [--sizes 1e2,1e3,1e4,1e5] [--forms arrays,scalar]
                                       [--chunk-size 500] [--repeats 3] [--devices 2]
@@ -101,8 +102,11 @@ def window(form, n):
     batch = Uniform.relative(P, PAPER_PARAMETERS, 0.15).sample(jax.random.key(0), n)
     batch = jax.device_put(batch, NamedSharding(MESH, PartitionSpec("samples")))
     nx = len(model.state_names(P))
-    makes = {"samples first": kernel(model, False, size),
+    first = kernel(model, False, size)
+    makes = {"samples first": first,
              "samples last": kernel(model, True, size),
+             # what rollout returns is on the host: the same kernel with that copy
+             "samples first, to host": lambda b: np.asarray(first(b)),
              "rollout": lambda b: rollout(model, SCEN, b, ts=TS, solve=SOLVE,
                                           chunk_size=512).trajectory.x}
     # every setting's states as (B, 101, n): the vehicle's, samples first

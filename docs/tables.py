@@ -325,14 +325,17 @@ def batch_layout() -> str:
     for form, by in d["cases"].items():
         for n, r in by.items():
             first, last, roll = r["samples first"], r["samples last"], r["rollout"]
+            host = r.get("samples first, to host")  # (not in runs before it was added)
             rows.append([form, _g(int(n), 3), _ms(first["median_s"]),
                          _g(int(n) / first["median_s"], 3), _ms(last["median_s"]),
                          _g(last["over_first"]["run"], 3), _ms(roll["median_s"]),
                          _g(roll["over_first"]["run"], 3),
+                         "-" if host is None else _g(roll["median_s"] / host["median_s"], 3),
                          f"{_g(last['max_state_difference'], 2)} / "
                          f"{_g(roll['max_state_difference'], 2)}"])
     head = ["form", "N", "samples first [ms]", "samples first [samples/s]",
             "samples last [ms]", "last / first", "`rollout` [ms]", "`rollout` / first",
+            "`rollout` / first, to host",
             "state difference to first: last / `rollout`"]
     m = d["machine"]
     return "\n".join([_table(head, rows), "",

@@ -1,5 +1,6 @@
 """Ensemble rollouts and the paper's re-initialised horizon predictions (its section V-B)."""
 
+import logging
 import os
 import subprocess
 import sys
@@ -154,6 +155,49 @@ def test_failed_members_are_flagged_and_leave_the_others_bit_identical(ic_protoc
     np.testing.assert_array_equal(chunked.status, runs["bad"].status)
     np.testing.assert_allclose(chunked.trajectory[ok], runs["clean"].trajectory[ok],
                                rtol=1e-12, atol=1e-12)
+
+
+def _short_batch(n):
+    values = Uniform.relative(P, PAPER_PARAMETERS, 0.1).sample_values(jax.random.key(3), n)
+    return jt.ramp_steer(duration=0.5, dt_save=0.05), parameter_sets(P, PAPER_PARAMETERS,
+                                                                       values)
+
+
+def test_rollout_save_times_one_row_for_all_or_one_per_sample():
+    sc, params = _short_batch(3)
+    model = jt.TractorSemitrailer()
+    row = np.linspace(0.0, 0.5, 11)
+    one = rollout(model, sc, params, ts=row)
+    tiled = rollout(model, sc, params, ts=np.tile(row, (3, 1)))
+    np.testing.assert_array_equal(tiled.trajectory.x, one.trajectory.x)
+    # rows that differ: each sample saved at its own times, as its own simulate
+    rows = np.stack([np.linspace(0.0, 0.5 - 0.1 * i, 11) for i in range(3)])
+    own = rollout(model, sc, params, ts=rows, chunk_size=2)
+    for i in range(3):
+        p = jax.tree.map(lambda a, i=i: a[i], params)
+        single = jt.simulate(model, sc, p, ts=rows[i], outputs=False)
+        np.testing.assert_allclose(own.trajectory.t[i], rows[i], rtol=0, atol=0)
+        np.testing.assert_allclose(own.trajectory.x[i], single.x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(own.trajectory.x[0], one.trajectory.x[0], rtol=1e-9, atol=1e-9)
+
+
+def test_rollout_compiles_once_for_new_values_and_a_rebuilt_scenario(caplog):
+    sc, params = _short_batch(4)
+    model = jt.TractorSemitrailer()
+    solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=10)
+    first = rollout(model, sc, params, solve=solve, chunk_size=2)
+    _, other = _short_batch(4)
+    other = jax.tree.map(lambda a: a * 1.01, other)
+    jax.config.update("jax_log_compiles", True)
+    try:
+        with caplog.at_level(logging.WARNING):
+            again = rollout(model, jt.ramp_steer(duration=0.5, dt_save=0.05), other,
+                            solve=solve, chunk_size=2)
+    finally:
+        jax.config.update("jax_log_compiles", False)
+    compiles = [r.getMessage() for r in caplog.records if "Compiling" in r.getMessage()]
+    assert not compiles, compiles
+    assert again.success.all() and not np.allclose(again.trajectory.x, first.trajectory.x)
 
 
 def test_rollout_rejects_an_unbatched_parameter_set(ic_protocol):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import jaxtruck as jt
+from jaxtruck.model import I_VX
 from jaxtruck.sim import REGIME_EXITS, Ramp, ramp_steer, regime_exits, trajectory_columns
 from jaxtruck.uncertainty import Uniform, rollout
 
@@ -91,3 +92,37 @@ def test_an_ensemble_flags_each_sample_like_its_single_run(ramp):
                                 for r, o in zip(lift, rolled)]
     assert list(ens.lifted) == [True, bool(np.isfinite(lift[1]).any()), True]
     assert (ens.in_regime == ~ens.lifted).all()
+
+
+def test_a_fixed_step_solve_records_what_the_saved_states_give():
+    """With fixed steps the outputs, the input rates and (without outputs) the regime flags
+    are observed inside the step loop; they must equal what the saved states give after."""
+    solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.01, fixed_steps=500)
+    sc, ts = ramp_steer(), jnp.linspace(0.0, 5.0, 251)  # every other step
+    full = jt.simulate(TRUCK, sc, P, solve=solve, ts=ts)
+    after = jax.vmap(lambda x, u: TRUCK.outputs(x, u, P))(full.x, full.u)
+    for got, want in zip(jax.tree.leaves(full.outputs), jax.tree.leaves(after)):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    system = jt.sim.ClosedLoop(TRUCK, sc.controller, full.x.shape[-1])
+    y = jnp.concatenate([full.x, full.z], -1)
+    u_of = lambda t, y: system.inputs(t, y, P)
+    rate = jax.vmap(lambda t, y: jax.jvp(u_of, (t, y), (jnp.ones_like(t),
+                                                         system.field(t, y, P)))[1])(ts, y)
+    np.testing.assert_allclose(full.u_rate, rate, rtol=1e-9, atol=1e-12)
+    bare = jt.simulate(TRUCK, sc, P, solve=solve, ts=ts, outputs=False)
+    assert bare.regime is not None
+    lift, low = jax.vmap(TRUCK.regime_flags, in_axes=(0, 0, None))(bare.x, bare.u, P)
+    t, x = np.asarray(ts), np.asarray(bare.x)
+    lifted = np.asarray(lift)
+    want = np.array([t[np.flatnonzero(lifted[:, i])[0]] if lifted[:, i].any() else np.inf
+                     for i in range(len(STATIONS))])
+    np.testing.assert_array_equal(np.asarray(bare.exits.lift_off), want)
+    assert np.isfinite(want).any()  # the ramp lifts a wheel: the check has something to see
+    assert bool(np.asarray(low).any()) == np.isfinite(float(bare.regime.low_speed))
+    assert np.isinf(float(bare.regime.reversing)) and (x[:, I_VX] > 0).all()
+    np.testing.assert_array_equal(np.asarray(regime_exits(bare, P, TRUCK).lift_off), want)
+    # with the stages as a loop nothing is observed in the step: the flags come after
+    staged = jt.simulate(TRUCK, sc, P, solve=solve.replace(scan_stages=True), ts=ts,
+                         outputs=False)
+    assert staged.regime is None
+    np.testing.assert_array_equal(np.asarray(regime_exits(staged, P, TRUCK).lift_off), want)

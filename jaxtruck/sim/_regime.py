@@ -97,23 +97,35 @@ def _first(t, flag, axis):
 def regime_exits(traj, params: TruckParams | None, model: TractorSemitrailer | None = None
                  ) -> RegimeExits:
     """The `RegimeExits` of a trajectory simulated with `params`: from its outputs when it has
-    them (any batch axes), else from `model.regime_flags` at every saved time (one run;
-    traceable, so `jax.vmap` it over a batch)."""
+    them (any batch axes), else those the fixed-step solve recorded (`Trajectory.regime`), else
+    from `model.regime_flags` at every saved time (one run; traceable, so `jax.vmap` it over a
+    batch)."""
     model = TractorSemitrailer() if model is None else model
     if traj.outputs is not None:
         lift, low = traj.outputs.lift_off > 0.5, traj.outputs.low_speed > 0.5
         # a lifted wheel carries exactly 0 N, so |LTR| is exactly 1 when one side is all up
         over = jnp.abs(traj.outputs.LTR) >= 1.0
-    elif traj.x.ndim == 2 and params is not None:
+        return _exits(jnp.asarray(traj.t), traj.x, lift, low, over)
+    if getattr(traj, "regime", None) is not None:
+        return traj.regime
+    if traj.x.ndim == 2 and params is not None:
         lift, low = jax.vmap(model.regime_flags, in_axes=(0, 0, None))(traj.x, traj.u, params)
-        body = np.repeat(np.asarray(params.axles.unit), 2)
-        side = np.tile([True, False], params.axles.n)
-        over = jnp.stack([jnp.any(jnp.stack([jnp.all(lift[..., (body == u) & (side == s)], -1)
-                                             for s in (True, False)]), 0) for u in (0, 1)], -1)
-    else:
-        raise ValueError("regime_exits of a run without outputs needs its parameter set, and "
-                         "of a batch without outputs jax.vmap: one run at a time")
-    t = jnp.asarray(traj.t)
+        return exits_from_flags(traj.t, traj.x, lift, low, params)
+    raise ValueError("regime_exits of a run without outputs needs its parameter set, and "
+                     "of a batch without outputs jax.vmap: one run at a time")
+
+
+def exits_from_flags(t, x, lift, low, params: TruckParams) -> RegimeExits:
+    """The `RegimeExits` of one run from `model.regime_flags` at its saved times `t` `(T,)`
+    (`lift` `(T, stations)`, `low` `(T,)`) and its states `x` `(T, n)`."""
+    body = np.repeat(np.asarray(params.axles.unit), 2)
+    side = np.tile([True, False], params.axles.n)
+    over = jnp.stack([jnp.any(jnp.stack([jnp.all(lift[..., (body == u) & (side == s)], -1)
+                                         for s in (True, False)]), 0) for u in (0, 1)], -1)
+    return _exits(jnp.asarray(t), x, lift, low, over)
+
+
+def _exits(t, x, lift, low, over) -> RegimeExits:
     return RegimeExits(lift_off=_first(t[..., None], lift, -2), low_speed=_first(t, low, -1),
-                       reversing=_first(t, traj.x[..., I_VX] < 0, -1),
+                       reversing=_first(t, x[..., I_VX] < 0, -1),
                        rollover=_first(t[..., None], over, -2))

@@ -1,6 +1,7 @@
 """`simulate`: the one place where model, controller and scenario are composed into a Diffrax
 solve, and the `Trajectory` it returns."""
 
+import functools
 from typing import Any
 
 import diffrax as dfx
@@ -35,7 +36,7 @@ from ..model import (
 from ._config import SolveConfig
 from ._controllers import AbstractController
 from ._paths import Path
-from ._regime import regime_exits
+from ._regime import RegimeExits, exits_from_flags, regime_exits
 from ._scenario import Scenario
 from ._solvers import rk4_scan
 
@@ -81,7 +82,9 @@ class Trajectory(eqx.Module):
       `path` the `PathOutputs` of a closed-loop scenario (both `None` when
       `simulate(..., outputs=False)`, `path` also for scenarios without a path);
     - `result` the Diffrax `RESULTS` of the solve, `num_steps`, `num_accepted_steps`,
-      `num_rejected_steps` the solver statistics.
+      `num_rejected_steps` the solver statistics;
+    - `regime`: the `RegimeExits` recorded during a fixed-step solve without outputs (`None`
+      otherwise); `exits` reads it, or the outputs.
     """
 
     t: Float[AnyArray, "*batch time"]
@@ -96,6 +99,7 @@ class Trajectory(eqx.Module):
     num_accepted_steps: Int[AnyArray, "*batch"]
     num_rejected_steps: Int[AnyArray, "*batch"]
     state_names: tuple[str, ...] = eqx.field(static=True)
+    regime: RegimeExits | None = None
 
     @property
     def success(self) -> Bool[AnyArray, "*batch"]:
@@ -106,10 +110,10 @@ class Trajectory(eqx.Module):
     @property
     def exits(self):
         """Where the run left the model's regime (a `RegimeExits`: first wheel lift-off per
-        station, low speed, reversing [s]), from its outputs; None without them (then
-        `regime_exits(traj, params)`)."""
+        station, low speed, reversing [s]), from its outputs or what a fixed-step solve
+        recorded (`regime`); None without either (then `regime_exits(traj, params)`)."""
         if self.outputs is None:
-            return None
+            return self.regime
         return regime_exits(self, None)  # from the outputs, which need no parameters
 
     def named(self) -> TruckState:
@@ -165,6 +169,36 @@ class ClosedLoop(eqx.Module):
         return M @ ydot - f
 
 
+def _fixed_steps(model, controller, field, y0, n, ts, params, solve: SolveConfig,
+                 with_outputs):
+    """RK4 steps in a lax.scan; ts are read on the step grid t0 + k dt0 (nearest step, clipped
+    to the last), so they must lie on it. The outputs (or without them the regime flags) are
+    observed beside each step's first stage (with y' itself, for the input rates), so XLA
+    evaluates the model once for both. Not with `scan_stages` (the stage is a loop of its
+    own) or the scalar form (its vector field shares nothing with them): then they are
+    evaluated at the saved states after."""
+    dt0, fixed_steps = solve.dt0, solve.fixed_steps
+    assert dt0 is not None and fixed_steps is not None  # (SolveConfig: fixed_steps needs dt0)
+
+    def observe(t, y):
+        x, z = y[:n], y[n:]
+        u = controller(t, x, z, params)[0]
+        if with_outputs:  # and y' for the input rates (the step's first stage itself)
+            return model.outputs(x, u, params), field(t, y, params)
+        return model.regime_flags(x, u, params)
+
+    run = functools.partial(rk4_scan, field, y0, ts[0], dt0, fixed_steps, params,
+                            scan_stages=solve.scan_stages, unroll=solve.unroll)
+    apart = model.form == "scalar" or solve.scan_stages
+    every, seen = (run(), None) if apart else run(observe=observe)
+    k = jnp.clip(jnp.round((ts - ts[0]) / dt0), 0, fixed_steps).astype(jnp.int32)
+    # (a non-finite state is reported by `Trajectory.success` and the ensemble status)
+    steps = jnp.asarray(fixed_steps)
+    stats = {"num_steps": steps, "num_accepted_steps": steps,
+             "num_rejected_steps": jnp.zeros_like(steps)}
+    return ts, every[k], jax.tree.map(lambda a: a[k], seen), dfx.RESULTS.successful, stats
+
+
 @eqx.filter_jit
 def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, throw,
            with_outputs) -> tuple[Any, ...]:
@@ -180,35 +214,30 @@ def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, thro
             dfx.ODETerm(field), solve.solver, t0=ts[0], t1=ts[-1], dt0=solve.dt0, y0=y0,
             args=params, saveat=dfx.SaveAt(ts=ts), stepsize_controller=solve.controller,
             max_steps=solve.max_steps, adjoint=solve.resolved_adjoint, throw=throw)
-        sol_ts, ys, result, stats = sol.ts, sol.ys, sol.result, sol.stats
+        sol_ts, ys, result, stats, seen = sol.ts, sol.ys, sol.result, sol.stats, None
         assert sol_ts is not None and ys is not None  # (saved at ts)
     else:
-        # RK4 steps in a lax.scan; ts are read on the step grid t0 + k dt0 (nearest step,
-        # clipped to the last), so they must lie on it
-        dt0, fixed_steps = solve.dt0, solve.fixed_steps
-        assert dt0 is not None  # (SolveConfig: fixed_steps needs dt0)
-        every = rk4_scan(field, y0, ts[0], dt0, fixed_steps, params,
-                         scan_stages=solve.scan_stages, unroll=solve.unroll)
-        k = jnp.clip(jnp.round((ts - ts[0]) / dt0), 0, fixed_steps).astype(jnp.int32)
-        # (a non-finite state is reported by `Trajectory.success` and the ensemble status)
-        sol_ts, ys, result = ts, every[k], dfx.RESULTS.successful
-        steps = jnp.asarray(fixed_steps)
-        stats = {"num_steps": steps, "num_accepted_steps": steps,
-                 "num_rejected_steps": jnp.zeros_like(steps)}
+        sol_ts, ys, seen, result, stats = _fixed_steps(model, controller, field, y0, n, ts,
+                                                       params, solve, with_outputs)
     xs, zs = ys[:, :n], ys[:, n:]
     us = jax.vmap(lambda t, x, z: controller(t, x, z, params)[0])(sol_ts, xs, zs)
-    outs = path_outs = u_rate = None
+    outs = path_outs = u_rate = exits = None
+    if seen is not None and not with_outputs:
+        exits = exits_from_flags(sol_ts, xs, *seen, params)
     if with_outputs:
-        # d u / dt along the solution (for exact Hermite replay of the inputs)
-        def rate(t, y):
-            inputs = lambda t_, y_: controller(t_, y_[:n], y_[n:], params)[0]
-            return jax.jvp(inputs, (t, y), (jnp.ones_like(t), field(t, y, params)))[1]
+        outs, ydot = seen if seen is not None else (jax.vmap(
+            lambda x, u: model.outputs(x, u, params))(xs, us), jax.vmap(
+            lambda t, y: field(t, y, params))(sol_ts, ys))
 
-        u_rate = jax.vmap(rate)(sol_ts, ys)
-        outs = jax.vmap(lambda x, u: model.outputs(x, u, params))(xs, us)
+        # d u / dt along the solution (for exact Hermite replay of the inputs)
+        def rate(t, y, dy):
+            inputs = lambda t_, y_: controller(t_, y_[:n], y_[n:], params)[0]
+            return jax.jvp(inputs, (t, y), (jnp.ones_like(t), dy))[1]
+
+        u_rate = jax.vmap(rate)(sol_ts, ys, ydot)
         if scenario.path is not None:
             path_outs = jax.vmap(lambda x: path_outputs(scenario.path, x, params))(xs)
-    return sol_ts, xs, zs, us, u_rate, outs, path_outs, result, stats
+    return sol_ts, xs, zs, us, u_rate, outs, path_outs, exits, result, stats
 
 
 def check_fixed_steps(ts: FloatLike, dt0: RealScalar, fixed_steps: int) -> None:
@@ -282,10 +311,10 @@ def simulate(model: TractorSemitrailer, scenario: Scenario, params: TruckParams,
         check_fixed_steps(scenario.save_times() if ts is None else ts, solve.dt0,
                           solve.fixed_steps)
     controller = scenario.controller if controller is None else controller
-    t, xs, zs, us, u_rate, outs, path_outs, result, stats = _solve(
+    t, xs, zs, us, u_rate, outs, path_outs, exits, result, stats = _solve(
         model, scenario, controller, params, x0, ts, solve, throw, outputs)
     return Trajectory(t=t, x=xs, z=zs, u=us, u_rate=u_rate, outputs=outs, path=path_outs,
-                      result=result,
+                      regime=exits, result=result,
                       num_steps=stats["num_steps"],
                       num_accepted_steps=stats["num_accepted_steps"],
                       num_rejected_steps=stats["num_rejected_steps"],

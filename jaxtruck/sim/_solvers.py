@@ -52,7 +52,7 @@ _B = np.asarray(_rk4_tableau.b_sol)
 
 
 def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False,
-             unroll: int = 1):
+             unroll: int = 1, observe=None):
     """`(n_steps + 1, len(y0))`: y at t0, t0 + dt, ..., t0 + n_steps dt by the same RK4 as
     `RK4`, stepped by `lax.scan` instead of Diffrax's loop (no step-size logic, error estimate
     or dense output to carry): 1.05-1.2x faster in a batch on the 2-core machine
@@ -65,16 +65,25 @@ def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False
     (`benchmarks/bench_stages.py` measures both).
 
     `unroll`: steps per iteration of the step loop (`lax.scan`'s `unroll`); the states are the
-    same, compile time grows with it (`benchmarks/bench_stages.py --unroll` measures it)."""
+    same, compile time grows with it (`benchmarks/bench_stages.py --unroll` measures it).
+
+    `observe(t, y)`: a pytree evaluated at every step point, returned stacked as
+    `(ys, observed)` (leading axis n_steps + 1). It is evaluated inside the step, beside the
+    step's first stage `field(t, y, args)`, so what it shares with the vector field (the
+    model's forces, say) XLA computes once for both (not with `scan_stages`, where the stage
+    is a loop of its own)."""
     tab = _rk4_tableau  # the same coefficients as the Diffrax solver, by construction
+
+    seen = (lambda t, y: None) if observe is None else observe
 
     def unrolled(y, t):
         ks = [field(t, y, args)]
+        here = seen(t, y)
         for c, a in zip(tab.c, tab.a_lower):
             dy = sum(float(ai) * k for ai, k in zip(a, ks) if ai != 0.0)
             ks.append(field(t + float(c) * dt, y + dt * dy, args))
         y = y + dt * sum(float(b) * k for b, k in zip(tab.b_sol, ks))
-        return y, y
+        return y, (y, here)
 
     def looped(y, t):
         def stage(carry, coef):
@@ -84,11 +93,17 @@ def rk4_scan(field, y0, t0, dt, n_steps: int, args, *, scan_stages: bool = False
             return (k, acc + b * k), None
 
         zero = jnp.zeros_like(y)
+        here = seen(t, y)
         (_, acc), _ = jax.lax.scan(stage, (zero, zero), coefs)
         y = y + dt * acc
-        return y, y
+        return y, (y, here)
 
     coefs = jnp.asarray(np.stack([_SUB, _C, _B], -1), y0.dtype)  # per stage: a, c, b
     times = t0 + dt * jnp.arange(n_steps, dtype=y0.dtype)
-    _, ys = jax.lax.scan(looped if scan_stages else unrolled, y0, times, unroll=unroll)
-    return jnp.concatenate([y0[None], ys])
+    y_end, (ys, observed) = jax.lax.scan(looped if scan_stages else unrolled, y0, times,
+                                         unroll=unroll)
+    ys = jnp.concatenate([y0[None], ys])
+    if observe is None:
+        return ys
+    last = observe(t0 + dt * n_steps, y_end)
+    return ys, jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), observed, last)

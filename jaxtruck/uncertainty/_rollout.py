@@ -16,6 +16,7 @@
 The paper's re-initialised horizon predictions, built on `rollout`, are in `_protocol`.
 """
 
+import functools
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -103,14 +104,6 @@ def status_code(traj: Trajectory, valid=True) -> Int[AnyArray, ""]:
         [1, 2, 3, 4], 0)
 
 
-def _mask(tree, failed):
-    def nan_if_failed(a):
-        if isinstance(a, jax.Array) and jnp.issubdtype(a.dtype, jnp.floating):
-            return jnp.where(failed, jnp.nan, a)
-        return a
-    return jax.tree.map(nan_if_failed, tree)
-
-
 class _Packing(NamedTuple):
     """How `_pack` laid a batch pytree out: its treedef, the dtypes of the packed arrays, and
     per leaf (dtype, first column, shape without the sample axis). Static (hashable)."""
@@ -151,35 +144,94 @@ def _unpack(arrays, packing: _Packing):
     return jax.tree.unflatten(packing.treedef, leaves)
 
 
-@eqx.filter_jit
-def _batch(mesh, model, scenario, controller, packing, packed, valid, x0, ts, solve, outputs,
-           summary):
-    """The jitted, optionally sharded, vmapped `simulate` of one chunk (parameters packed by
-    `_pack`)."""
-    dyn, static = eqx.partition((model, scenario, controller), eqx.is_array)
+class _Static(NamedTuple):
+    """The non-array leaves of a pytree and its structure: hashable, so `jax.jit` can take it
+    as a static argument (what `eqx.filter_jit` does inside, without its wait for the result
+    on every call, which would keep the next chunk from being dispatched while the host
+    copies the last one)."""
+
+    treedef: object
+    leaves: tuple
+
+
+def _split(tree) -> tuple[list, _Static]:
+    """(array leaves, the rest as a `_Static`) of a pytree; `_join` undoes it."""
+    leaves, treedef = jax.tree.flatten(tree)
+    arrays = [a if eqx.is_array(a) else None for a in leaves]
+    return arrays, _Static(treedef, tuple(None if eqx.is_array(a) else a for a in leaves))
+
+
+def _join(arrays, static: _Static):
+    leaves = [s if a is None else a for a, s in zip(arrays, static.leaves)]
+    return jax.tree.unflatten(static.treedef, leaves)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2, 3))
+def _batch(mesh, static, packing, shared_ts, dyn, packed, valid, x0, ts):
+    """The vmapped, optionally sharded `simulate` of one chunk (parameters packed by `_pack`;
+    `ts` one `(T,)` row for all when `shared_ts`). Failed samples are masked on the host."""
 
     def local(dyn, packed, valid, x0, ts):
-        model, scenario, controller = eqx.combine(dyn, static)
+        model, scenario, controller, solve, outputs, summary = _join(dyn, static)
 
         def one(packed, ok, x0, ts):
             p = _unpack(packed, packing)
             traj = simulate(model, scenario, p, solve=solve, x0=x0, ts=ts,
                             controller=controller, throw=False, validate=False,
                             outputs=outputs)
-            status = status_code(traj, ok)
-            exits = regime_exits(traj, p, model)
             out = traj if summary is None else summary(traj, p)
-            return _mask(out, status != 0), status, _mask(exits, status != 0)
+            return out, status_code(traj, ok), regime_exits(traj, p, model)
 
-        return jax.vmap(one)(packed, valid, x0, ts)
+        return jax.vmap(one, in_axes=(0, 0, 0, None if shared_ts else 0))(packed, valid, x0, ts)
 
     if mesh is None:
         return local(dyn, packed, valid, x0, ts)
     spec = PartitionSpec(AXIS)
     # check_vma=False: the solver's while loops hold per-device values that shard_map's
     # replication check cannot follow; every output is per-sample (sharded) anyway
-    return jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), spec, spec, spec, spec),
+    ts_spec = PartitionSpec() if shared_ts else spec
+    return jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), spec, spec, spec, ts_spec),
                          out_specs=spec, check_vma=False)(dyn, packed, valid, x0, ts)
+
+
+class _Collect:
+    """Host arrays of the whole batch, filled chunk by chunk from the devices' shards (one
+    copy each, no concatenation after), with failed samples set to NaN."""
+
+    def __init__(self, n):
+        self.n, self.leaves, self.treedef = n, None, None
+
+    def add(self, start, out):
+        leaves, treedef = jax.tree.flatten(out)
+        if start == 0 and leaves[0].shape[0] == self.n:  # the whole batch in one chunk
+            self.treedef, self.leaves = treedef, [np.asarray(a) for a in to_host(leaves)]
+            return
+        if self.leaves is None:
+            self.treedef = treedef
+            self.leaves = [np.empty((self.n,) + a.shape[1:], a.dtype) for a in leaves]
+        stop = min(start + leaves[0].shape[0], self.n)
+        for dest, a in zip(self.leaves, leaves):
+            if jax.process_count() > 1 or not isinstance(a, jax.Array):
+                dest[start:stop] = np.asarray(to_host(a))[:stop - start]
+                continue
+            for shard in a.addressable_shards:
+                lo, hi, _ = shard.index[0].indices(a.shape[0]) if shard.index else (0, 1, 1)
+                lo, hi = start + lo, min(start + hi, stop)
+                if hi > lo:
+                    dest[lo:hi] = np.asarray(shard.data)[:hi - lo]
+
+    def result(self):
+        out, status, exits = jax.tree.unflatten(self.treedef, self.leaves)
+        failed = np.asarray(status) != 0
+        if failed.any():
+            def nan_if_failed(a):
+                if not np.issubdtype(a.dtype, np.floating):
+                    return a
+                a = a if a.flags.writeable else a.copy()
+                a[failed] = np.nan
+                return a
+            out, exits = jax.tree.map(nan_if_failed, (out, exits))
+        return out, status, exits
 
 
 @eqx.filter_jit
@@ -295,27 +347,35 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     x0 = np.asarray(x0)
     x0 = np.broadcast_to(x0, (n,) + x0.shape[-1:])
     times = np.asarray(scenario.save_times() if ts is None else ts, x0.dtype)
-    times = np.broadcast_to(times, (n,) + times.shape[-1:])
     if solve.fixed_steps is not None and solve.dt0 is not None:  # (traced inside the batch)
         check_fixed_steps(times, solve.dt0, solve.fixed_steps)
+    # one row of save times for all is passed once, not per sample
+    shared_ts = times.ndim == 1 or bool(np.all(times == times[:1]))
+    times = times.reshape(-1, times.shape[-1])[0] if shared_ts else np.broadcast_to(
+        times, (n,) + times.shape[-1:])
 
     mesh = device_mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
-    batch = (packed, valid, x0, times)
-    bar = _Progress(n, progress)
-    parts = []
+    dyn, static = _split((model, scenario, controller, solve, outputs, summary))
+    ts_c = jnp.asarray(times) if shared_ts else None
+    bar, collect, pending = _Progress(n, progress), _Collect(n), None
     for start in range(0, n, chunk):
-        if start == 0 and chunk == n:  # one chunk, no padding: no copy
-            piece = batch
-        else:
-            idx = np.minimum(np.arange(start, start + chunk), n - 1)  # pad with the last
-            piece = jax.tree.map(lambda a: np.asarray(a)[idx], batch)
-        packed_c, valid_c, x0_c, ts_c = put_sharded(piece, mesh)
-        out = to_host(_batch(mesh, model, scenario, controller, packing, packed_c, valid_c,
-                             x0_c, ts_c, solve, outputs, summary))
-        parts.append(jax.tree.map(lambda a: a[:min(chunk, n - start)], out))
-        bar(min(start + chunk, n))
-    traj, status, exits = (parts[0] if len(parts) == 1 else
-                           jax.tree.map(lambda *a: np.concatenate(a), *parts))
+        # pad the last chunk with the last sample: one compiled shape serves every chunk
+        idx = None if (start == 0 and chunk == n) else np.minimum(
+            np.arange(start, start + chunk), n - 1)
+        rows = (packed, valid, x0) + (() if shared_ts else (times,))
+        piece = rows if idx is None else jax.tree.map(lambda a: np.asarray(a)[idx], rows)
+        piece = put_sharded(piece, mesh)
+        out = _batch(mesh, static, packing, shared_ts, dyn, *piece[:3],
+                     ts_c if shared_ts else piece[3])
+        # the next chunk is dispatched before this one is copied to the host
+        if pending is not None:
+            collect.add(*pending)
+            bar(min(pending[0] + chunk, n))
+        pending = (start, out)
+    assert pending is not None  # (n >= 1)
+    collect.add(*pending)
+    bar(n)
+    traj, status, exits = collect.result()
     return Ensemble(trajectory=traj, status=status, exits=exits)
