@@ -170,6 +170,9 @@ def test_rollout_save_times_one_row_for_all_or_one_per_sample():
     one = rollout(model, sc, params, ts=row)
     tiled = rollout(model, sc, params, ts=np.tile(row, (3, 1)))
     np.testing.assert_array_equal(tiled.trajectory.x, one.trajectory.x)
+    # parameters on the host are packed there, on the devices there: the same runs
+    host = rollout(model, sc, jax.device_get(params), ts=row)
+    np.testing.assert_array_equal(host.trajectory.x, one.trajectory.x)
     # rows that differ: each sample saved at its own times, as its own simulate
     rows = np.stack([np.linspace(0.0, 0.5 - 0.1 * i, 11) for i in range(3)])
     own = rollout(model, sc, params, ts=rows, chunk_size=2)

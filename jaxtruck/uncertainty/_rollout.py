@@ -113,23 +113,27 @@ class _Packing(NamedTuple):
     leaves: tuple
 
 
-def _pack(tree) -> tuple[tuple[np.ndarray, ...], _Packing]:
-    """Host pytree whose leaves share a leading sample axis N -> one `(N, K)` array per dtype
-    and its `_Packing`. A chunk then crosses to the devices as a few arrays instead of one per
-    parameter (43 for `TruckParams`): each transfer and each argument of a jitted call costs
-    tens of microseconds on the host, about 2 ms per chunk in all, 10 % of the paper's window
-    (`benchmarks/README.md`)."""
-    leaves, treedef = jax.tree.flatten(tree)
-    n = np.shape(leaves[0])[0]
-    groups, where = {}, []
+def _packing(leaves, treedef) -> _Packing:
+    """The `_Packing` of a batch pytree's leaves (their shapes and dtypes only)."""
+    width, where = {}, []
     for a in leaves:
-        a = np.asarray(a)
-        cols = groups.setdefault(a.dtype.str, [])
-        where.append((a.dtype.str, sum(c.shape[1] for c in cols), a.shape[1:]))
-        cols.append(a.reshape(n, -1))
-    dtypes = tuple(sorted(groups))
-    arrays = tuple(np.concatenate(groups[d], 1) for d in dtypes)
-    return arrays, _Packing(treedef, dtypes, tuple(where))
+        d = np.dtype(a.dtype).str
+        where.append((d, width.get(d, 0), tuple(a.shape[1:])))
+        width[d] = width.get(d, 0) + int(np.prod(a.shape[1:], dtype=int))
+    return _Packing(treedef, tuple(sorted(width)), tuple(where))
+
+
+def _pack(leaves, packing: _Packing, xp=np) -> tuple:
+    """A batch pytree's leaves (leading sample axis N) -> one `(N, K)` array per dtype (`xp`:
+    NumPy on the host, `jax.numpy` on the devices). A chunk then crosses to the devices as a
+    few arrays instead of one per parameter (43 for `TruckParams`): each transfer and each
+    argument of a jitted call costs tens of microseconds on the host, about 2 ms per chunk in
+    all, 10 % of the paper's window (`benchmarks/README.md`)."""
+    n = leaves[0].shape[0]
+    groups = {d: [] for d in packing.dtypes}
+    for a, (d, _, _) in zip(leaves, packing.leaves):
+        groups[d].append(xp.reshape(a, (n, -1)))
+    return tuple(xp.concatenate(groups[d], 1) for d in packing.dtypes)
 
 
 def _unpack(arrays, packing: _Packing):
@@ -235,10 +239,14 @@ class _Collect:
 
 
 @eqx.filter_jit
-def _prepare(scenario, packing, packed, x0):
-    """One call for what precedes the solves: each sample's validity, out-of-range samples
-    replaced by the first valid one (so they never run as NaN parameters that would hold the
-    batch to max_steps; they are masked after), and the initial states when `x0` is None."""
+def _prepare(scenario, packing, leaves: bool, packed, x0):
+    """One call for what precedes the solves: the parameters packed (when `leaves`: `packed`
+    is then the leaves themselves, on the devices), each sample's validity, out-of-range
+    samples replaced by the first valid one (so they never run as NaN parameters that would
+    hold the batch to max_steps; they are masked after), and the initial states when `x0` is
+    None."""
+    if leaves:
+        packed = _pack(list(packed), packing, jnp)
     valid = jax.vmap(lambda a: _unpack(a, packing).is_valid())(packed)
     first = jnp.argmax(valid)
     packed = tuple(jnp.where(valid[:, None], a, a[first]) for a in packed)
@@ -338,8 +346,12 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
         raise InputError(f"rollout: chunk_size must be >= 1, got {chunk_size}")
     # out-of-range samples run as the first valid one (so never as NaN parameters that would
     # hold the batch to max_steps), and are masked after
-    packed, packing = _pack(jax.device_get(params))
-    valid, packed, x0 = jax.device_get(_prepare(scenario, packing, packed, x0))
+    leaves, treedef = jax.tree.flatten(params)
+    packing = _packing(leaves, treedef)
+    # host leaves are packed here; device leaves on the devices, in the same call as the rest
+    host = all(isinstance(a, np.ndarray) for a in leaves)
+    valid, packed, x0 = jax.device_get(_prepare(
+        scenario, packing, not host, _pack(leaves, packing) if host else tuple(leaves), x0))
     if not valid.any():  # nothing to run
         raise InputError("rollout: every sample's parameters are out of range (non-finite, or "
                          "violating TruckParams.validate's rules); TruckParams.validate() on one "
@@ -358,7 +370,9 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
     dyn, static = _split((model, scenario, controller, solve, outputs, summary))
-    ts_c = jnp.asarray(times) if shared_ts else None
+    # what every chunk reads whole goes to every device once here, not again in each call
+    dyn, ts_c = jax.device_put((dyn, times if shared_ts else None),
+                               None if mesh is None else NamedSharding(mesh, PartitionSpec()))
     bar, collect, pending = _Progress(n, progress), _Collect(n), None
     for start in range(0, n, chunk):
         # pad the last chunk with the last sample: one compiled shape serves every chunk
