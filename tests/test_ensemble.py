@@ -212,6 +212,9 @@ def test_rollout_rejects_an_unbatched_parameter_set(ic_protocol):
         rollout(pr.model, pr.scenario, params, x0=x0, ts=ts, controller=pr.replay)
     with pytest.raises(ValueError, match="chunk_size"):
         rollout(pr.model, pr.scenario, params, x0=x0, ts=ts, chunk_size=0)
+    with pytest.raises(ValueError, match=r"ts \[s\] must be \(T,\) or \(N, T\) with N = 4"):
+        sc, good = _short_batch(4)
+        rollout(pr.model, sc, good, ts=np.tile(np.linspace(0.0, 0.5, 11), (2, 1)))
 
 
 def test_predict_refuses_a_distribution_of_another_truck(ic_protocol):
@@ -243,7 +246,18 @@ SCRIPT = textwrap.dedent("""
     d = Uniform.relative(p, PAPER_PARAMETERS, 0.15)
     one = predict(pr, d, n=24, seed=3, devices=jax.devices()[:1])
     two = predict(pr, d, n=24, seed=3)  # all visible devices: sharded
-    np.savez(sys.argv[1], one=one.x, two=two.x, status=two.status)
+    # an odd batch in padded chunks, copied from both devices' shards (one failed sample)
+    from jaxtruck.uncertainty import parameter_sets, rollout
+    vals = np.array(d.sample_values(jax.random.key(1), 5))
+    vals[3, 0] = np.nan
+    ps = parameter_sets(p, PAPER_PARAMETERS, vals)
+    sc, m = jt.ramp_steer(duration=0.5, dt_save=0.05), jt.TractorSemitrailer()
+    solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=10)
+    runs = [rollout(m, sc, ps, solve=solve, devices=jax.devices()[:1])] + [
+        rollout(m, sc, ps, solve=solve, chunk_size=c) for c in (2, 4)]
+    np.savez(sys.argv[1], one=one.x, two=two.x, status=two.status,
+             chunked=np.stack([r.trajectory.x for r in runs]),
+             chunked_status=np.stack([r.status for r in runs]))
 """)
 
 
@@ -252,13 +266,22 @@ def test_two_devices_give_the_same_predictions(tmp_path, ic_protocol):
     """The sample axis sharded over two (host) devices gives the results of one device, in a
     fresh process with XLA_FLAGS=--xla_force_host_platform_device_count=2."""
     out = tmp_path / "dev.npz"
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    # the CPU-backend settings of this process (XLA's fusion choices move an adaptive solve
+    # by round-off), split into two devices
+    from jaxtruck._host import host_flags
+
+    env = dict(os.environ, XLA_FLAGS=host_flags(2))
     r = subprocess.run([sys.executable, "-c", SCRIPT, str(out)], env=env, capture_output=True,
                        text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     with np.load(out) as f:
         one, two, status = f["one"], f["two"], f["status"]
+        chunked, chunked_status = f["chunked"], f["chunked_status"]
     assert (status == 0).all() and one.shape == (3, 24, 101, 24)
+    assert chunked_status.tolist() == [[0, 0, 0, 1, 0]] * 3
+    assert np.isnan(chunked[:, 3]).all() and np.isfinite(np.delete(chunked, 3, 1)).all()
+    for c in chunked[1:]:  # two devices, chunks of 2 and of 4, against one device, one chunk
+        np.testing.assert_allclose(c, chunked[0], rtol=0, atol=1e-12 * np.abs(one).max())
     np.testing.assert_allclose(two, one, rtol=0, atol=1e-12 * np.abs(one).max())
     # and the same as this (single-device) process
     pr = ic_protocol.subset(slice(15, None))
@@ -309,7 +332,9 @@ def test_two_processes_through_jax_distributed(tmp_path, ic_protocol):
     with socket.socket() as s:
         s.bind(("localhost", 0))
         port = str(s.getsockname()[1])
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    # this process's CPU-backend settings (XLA's fusion choices move an adaptive solve by
+    # round-off), one device a process
+    env = dict(os.environ)
     procs = [subprocess.Popen([sys.executable, "-c", MULTIHOST, str(i), port,
                                str(tmp_path / f"x{i}.npy")], env=env,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

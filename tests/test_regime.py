@@ -95,10 +95,11 @@ def test_an_ensemble_flags_each_sample_like_its_single_run(ramp):
 
 
 def test_a_fixed_step_solve_records_what_the_saved_states_give():
-    """With fixed steps the outputs, the input rates and (without outputs) the regime flags
-    are observed inside the step loop; they must equal what the saved states give after."""
-    solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.01, fixed_steps=500)
-    sc, ts = ramp_steer(), jnp.linspace(0.0, 5.0, 251)  # every other step
+    """With fixed steps, every step saved, the outputs, the input rates and (without
+    outputs) the regime flags are observed inside the step loop; they must equal what the
+    saved states give after."""
+    solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.02, fixed_steps=250)
+    sc, ts = ramp_steer(), jnp.linspace(0.0, 5.0, 251)  # every step
     full = jt.simulate(TRUCK, sc, P, solve=solve, ts=ts)
     after = jax.vmap(lambda x, u: TRUCK.outputs(x, u, P))(full.x, full.u)
     for got, want in zip(jax.tree.leaves(full.outputs), jax.tree.leaves(after)):
@@ -121,8 +122,10 @@ def test_a_fixed_step_solve_records_what_the_saved_states_give():
     assert bool(np.asarray(low).any()) == np.isfinite(float(bare.regime.low_speed))
     assert np.isinf(float(bare.regime.reversing)) and (x[:, I_VX] > 0).all()
     np.testing.assert_array_equal(np.asarray(regime_exits(bare, P, TRUCK).lift_off), want)
-    # with the stages as a loop nothing is observed in the step: the flags come after
+    # with the stages as a loop, or fewer saves than steps, nothing is observed in the step
     staged = jt.simulate(TRUCK, sc, P, solve=solve.replace(scan_stages=True), ts=ts,
                          outputs=False)
     assert staged.regime is None
     np.testing.assert_array_equal(np.asarray(regime_exits(staged, P, TRUCK).lift_off), want)
+    sparse = jt.simulate(TRUCK, sc, P, solve=solve, ts=ts[::2], outputs=False)
+    assert sparse.regime is None and np.isfinite(regime_exits(sparse, P, TRUCK).lift_off).any()

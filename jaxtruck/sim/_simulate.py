@@ -83,8 +83,9 @@ class Trajectory(eqx.Module):
       `simulate(..., outputs=False)`, `path` also for scenarios without a path);
     - `result` the Diffrax `RESULTS` of the solve, `num_steps`, `num_accepted_steps`,
       `num_rejected_steps` the solver statistics;
-    - `regime`: the `RegimeExits` recorded during a fixed-step solve without outputs (`None`
-      otherwise); `exits` reads it, or the outputs.
+    - `regime`: the `RegimeExits` recorded by a fixed-step solve without outputs that saves
+      every step (`None` otherwise, and with `scan_stages` or the scalar form); `exits`
+      reads it, or the outputs. It is what the solve saw: edit `x` and it is not updated.
     """
 
     t: Float[AnyArray, "*batch time"]
@@ -172,11 +173,12 @@ class ClosedLoop(eqx.Module):
 def _fixed_steps(model, controller, field, y0, n, ts, params, solve: SolveConfig,
                  with_outputs):
     """RK4 steps in a lax.scan; ts are read on the step grid t0 + k dt0 (nearest step, clipped
-    to the last), so they must lie on it. The outputs (or without them the regime flags) are
-    observed beside each step's first stage (with y' itself, for the input rates), so XLA
-    evaluates the model once for both. Not with `scan_stages` (the stage is a loop of its
-    own) or the scalar form (its vector field shares nothing with them): then they are
-    evaluated at the saved states after."""
+    to the last), so they must lie on it. When every step is saved, the outputs (or without
+    them the regime flags) are observed beside each step's first stage (with y' itself, for
+    the input rates), so XLA evaluates the model once for both; they are observed at the grid
+    times t0 + k dt0, which the saved ts equal to rounding. Not with `scan_stages` (the stage
+    is a loop of its own), the scalar form (its vector field shares nothing with them) or
+    fewer saved times than steps: then they are evaluated at the saved states after."""
     dt0, fixed_steps = solve.dt0, solve.fixed_steps
     assert dt0 is not None and fixed_steps is not None  # (SolveConfig: fixed_steps needs dt0)
 
@@ -189,7 +191,8 @@ def _fixed_steps(model, controller, field, y0, n, ts, params, solve: SolveConfig
 
     run = functools.partial(rk4_scan, field, y0, ts[0], dt0, fixed_steps, params,
                             scan_stages=solve.scan_stages, unroll=solve.unroll)
-    apart = model.form == "scalar" or solve.scan_stages
+    # saved at fewer times than the steps, the observations would cost more than they save
+    apart = model.form == "scalar" or solve.scan_stages or ts.shape[-1] != fixed_steps + 1
     every, seen = (run(), None) if apart else run(observe=observe)
     k = jnp.clip(jnp.round((ts - ts[0]) / dt0), 0, fixed_steps).astype(jnp.int32)
     # (a non-finite state is reported by `Trajectory.success` and the ensemble status)
@@ -223,7 +226,8 @@ def _solve(model, scenario, controller, params, x0, ts, solve: SolveConfig, thro
     us = jax.vmap(lambda t, x, z: controller(t, x, z, params)[0])(sol_ts, xs, zs)
     outs = path_outs = u_rate = exits = None
     if seen is not None and not with_outputs:
-        exits = exits_from_flags(sol_ts, xs, *seen, params)
+        lift, low = seen
+        exits = exits_from_flags(sol_ts, xs, lift, low, params)
     if with_outputs:
         outs, ydot = seen if seen is not None else (jax.vmap(
             lambda x, u: model.outputs(x, u, params))(xs, us), jax.vmap(

@@ -5,8 +5,8 @@
   arrays are NaN and never change the others: a sample whose parameters are out of range
   (`TruckParams.is_valid`) runs as a copy of the first valid sample (no extra cost) and is
   masked, and a solver failure (maximum steps, non-finite state) stays in its own lane of the
-  batch. Large batches run in chunks of `chunk_size`
-  (the last padded, so one compiled shape serves all), with an optional progress bar.
+  batch. Large batches run in chunks of `chunk_size` (the last padded, so one compiled
+  shape serves all), with an optional progress bar.
 - Sharding: when more than one device is visible (several GPUs, or a CPU started with
   `XLA_FLAGS=--xla_force_host_platform_device_count=2`, or several hosts after
   `jax.distributed.initialize()`), every chunk's sample axis is split over all devices with
@@ -149,10 +149,8 @@ def _unpack(arrays, packing: _Packing):
 
 
 class _Static(NamedTuple):
-    """The non-array leaves of a pytree and its structure: hashable, so `jax.jit` can take it
-    as a static argument (what `eqx.filter_jit` does inside, without its wait for the result
-    on every call, which would keep the next chunk from being dispatched while the host
-    copies the last one)."""
+    """A pytree's structure and non-array leaves, hashable: a static argument of `jax.jit`
+    (as inside `eqx.filter_jit`, which also waits for every result: no chunk could overlap)."""
 
     treedef: object
     leaves: tuple
@@ -214,9 +212,11 @@ class _Collect:
             self.treedef = treedef
             self.leaves = [np.empty((self.n,) + a.shape[1:], a.dtype) for a in leaves]
         stop = min(start + leaves[0].shape[0], self.n)
+        if jax.process_count() > 1:  # one gather of the chunk from every process
+            leaves = [np.asarray(a) for a in to_host(leaves)]
         for dest, a in zip(self.leaves, leaves):
-            if jax.process_count() > 1 or not isinstance(a, jax.Array):
-                dest[start:stop] = np.asarray(to_host(a))[:stop - start]
+            if not isinstance(a, jax.Array):
+                dest[start:stop] = np.asarray(a)[:stop - start]
                 continue
             for shard in a.addressable_shards:
                 lo, hi, _ = shard.index[0].indices(a.shape[0]) if shard.index else (0, 1, 1)
@@ -225,15 +225,16 @@ class _Collect:
                     dest[lo:hi] = np.asarray(shard.data)[:hi - lo]
 
     def result(self):
+        assert self.leaves is not None  # (after add)
         out, status, exits = jax.tree.unflatten(self.treedef, self.leaves)
         failed = np.asarray(status) != 0
-        if failed.any():
-            def nan_if_failed(a):
-                if not np.issubdtype(a.dtype, np.floating):
-                    return a
-                a = a if a.flags.writeable else a.copy()
-                a[failed] = np.nan
+        def nan_if_failed(a):
+            if not jnp.issubdtype(a.dtype, jnp.floating):  # (bfloat16 too)
                 return a
+            a = a if a.flags.writeable else a.copy()
+            a[failed] = np.nan
+            return a
+        if failed.any():
             out, exits = jax.tree.map(nan_if_failed, (out, exits))
         return out, status, exits
 
@@ -275,11 +276,8 @@ def put_sharded(tree, mesh: Mesh | None):
     sharding = NamedSharding(mesh, PartitionSpec(AXIS))
     if jax.process_count() == 1:  # one batched transfer
         return jax.device_put(jax.tree.map(np.asarray, tree), sharding)
-
-    def put(a):
-        a = np.asarray(a)
-        return jax.make_array_from_callback(a.shape, sharding, lambda idx: a[idx])
-    return jax.tree.map(put, tree)
+    return jax.tree.map(lambda a: jax.make_array_from_callback(
+        np.shape(a), sharding, lambda idx: np.asarray(a)[idx]), tree)
 
 
 def to_host(tree):
@@ -303,6 +301,20 @@ class _Progress:
         if done >= self.total:
             self.stream.write("\n")
         self.stream.flush()
+
+
+def _save_times(scenario, ts, n, dtype, solve):
+    """(save times, shared): one `(T,)` row when every sample's are the same (passed once,
+    not per sample), else `(N, T)`."""
+    times = np.asarray(scenario.save_times() if ts is None else ts, dtype)
+    if solve.fixed_steps is not None and solve.dt0 is not None:  # (traced inside the batch)
+        check_fixed_steps(times, solve.dt0, solve.fixed_steps)
+    if times.ndim not in (1, 2) or (times.ndim == 2 and times.shape[0] not in (1, n)):
+        raise InputError(f"rollout: ts [s] must be (T,) or (N, T) with N = {n} samples, got "
+                         f"shape {times.shape}")
+    if times.ndim == 1 or bool(np.all(times == times[:1])):
+        return times.reshape(-1, times.shape[-1])[0], True
+    return np.broadcast_to(times, (n,) + times.shape[-1:]), False
 
 
 def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, *,
@@ -358,14 +370,7 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
                          "of them names the parameter")
     x0 = np.asarray(x0)
     x0 = np.broadcast_to(x0, (n,) + x0.shape[-1:])
-    times = np.asarray(scenario.save_times() if ts is None else ts, x0.dtype)
-    if solve.fixed_steps is not None and solve.dt0 is not None:  # (traced inside the batch)
-        check_fixed_steps(times, solve.dt0, solve.fixed_steps)
-    # one row of save times for all is passed once, not per sample
-    shared_ts = times.ndim == 1 or bool(np.all(times == times[:1]))
-    times = times.reshape(-1, times.shape[-1])[0] if shared_ts else np.broadcast_to(
-        times, (n,) + times.shape[-1:])
-
+    times, shared_ts = _save_times(scenario, ts, n, x0.dtype, solve)
     mesh = device_mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     chunk = -(-min(chunk_size, n) // n_dev) * n_dev
@@ -378,7 +383,7 @@ def rollout(model: TractorSemitrailer, scenario: Scenario, params: TruckParams, 
         # pad the last chunk with the last sample: one compiled shape serves every chunk
         idx = None if (start == 0 and chunk == n) else np.minimum(
             np.arange(start, start + chunk), n - 1)
-        rows = (packed, valid, x0) + (() if shared_ts else (times,))
+        rows = (packed, valid, x0, None if shared_ts else times)
         piece = rows if idx is None else jax.tree.map(lambda a: np.asarray(a)[idx], rows)
         piece = put_sharded(piece, mesh)
         out = _batch(mesh, static, packing, shared_ts, dyn, *piece[:3],
