@@ -166,22 +166,23 @@ def _short_batch(n):
 def test_rollout_save_times_one_row_for_all_or_one_per_sample():
     sc, params = _short_batch(3)
     model = jt.TractorSemitrailer()
-    row = np.linspace(0.0, 0.5, 11)
-    one = rollout(model, sc, params, ts=row)
-    tiled = rollout(model, sc, params, ts=np.tile(row, (3, 1)))
+    solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.05, fixed_steps=5)
+    row = 0.05 * np.arange(6)
+    one = rollout(model, sc, params, ts=row, solve=solve)
+    tiled = rollout(model, sc, params, ts=np.tile(row, (3, 1)), solve=solve)
     np.testing.assert_array_equal(tiled.trajectory.x, one.trajectory.x)
     # parameters on the host are packed there, on the devices there: the same runs
-    host = rollout(model, sc, jax.device_get(params), ts=row)
+    host = rollout(model, sc, jax.device_get(params), ts=row, solve=solve)
     np.testing.assert_array_equal(host.trajectory.x, one.trajectory.x)
-    # rows that differ: each sample saved at its own times, as its own simulate
-    rows = np.stack([np.linspace(0.0, 0.5 - 0.1 * i, 11) for i in range(3)])
-    own = rollout(model, sc, params, ts=rows, chunk_size=2)
+    # rows that differ: each sample from its own start on the step grid, as its own simulate
+    rows = np.stack([0.05 * (i + np.arange(6)) for i in range(3)])
+    own = rollout(model, sc, params, ts=rows, solve=solve, chunk_size=2)
     for i in range(3):
         p = jax.tree.map(lambda a, i=i: a[i], params)
-        single = jt.simulate(model, sc, p, ts=rows[i], outputs=False)
-        np.testing.assert_allclose(own.trajectory.t[i], rows[i], rtol=0, atol=0)
-        np.testing.assert_allclose(own.trajectory.x[i], single.x, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(own.trajectory.x[0], one.trajectory.x[0], rtol=1e-9, atol=1e-9)
+        single = jt.simulate(model, sc, p, ts=rows[i], solve=solve, outputs=False)
+        np.testing.assert_array_equal(own.trajectory.t[i], rows[i])
+        np.testing.assert_allclose(own.trajectory.x[i], single.x, rtol=1e-12, atol=1e-12)
+    assert not np.allclose(own.trajectory.x[1], own.trajectory.x[0])
 
 
 def test_rollout_compiles_once_for_new_values_and_a_rebuilt_scenario(caplog):

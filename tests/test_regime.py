@@ -101,18 +101,18 @@ def test_a_fixed_step_solve_records_what_the_saved_states_give():
     solve = jt.SolveConfig(solver=jt.RK4(), dt0=0.02, fixed_steps=250)
     sc, ts = ramp_steer(), jnp.linspace(0.0, 5.0, 251)  # every step
     full = jt.simulate(TRUCK, sc, P, solve=solve, ts=ts)
-    after = jax.vmap(lambda x, u: TRUCK.outputs(x, u, P))(full.x, full.u)
+    after = jax.jit(jax.vmap(lambda x, u: TRUCK.outputs(x, u, P)))(full.x, full.u)
     for got, want in zip(jax.tree.leaves(full.outputs), jax.tree.leaves(after)):
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
     system = jt.sim.ClosedLoop(TRUCK, sc.controller, full.x.shape[-1])
     y = jnp.concatenate([full.x, full.z], -1)
     u_of = lambda t, y: system.inputs(t, y, P)
-    rate = jax.vmap(lambda t, y: jax.jvp(u_of, (t, y), (jnp.ones_like(t),
-                                                         system.field(t, y, P)))[1])(ts, y)
+    rate = jax.jit(jax.vmap(lambda t, y: jax.jvp(
+        u_of, (t, y), (jnp.ones_like(t), system.field(t, y, P)))[1]))(ts, y)
     np.testing.assert_allclose(full.u_rate, rate, rtol=1e-9, atol=1e-12)
     bare = jt.simulate(TRUCK, sc, P, solve=solve, ts=ts, outputs=False)
     assert bare.regime is not None
-    lift, low = jax.vmap(TRUCK.regime_flags, in_axes=(0, 0, None))(bare.x, bare.u, P)
+    lift, low = jax.jit(jax.vmap(TRUCK.regime_flags, in_axes=(0, 0, None)))(bare.x, bare.u, P)
     t, x = np.asarray(ts), np.asarray(bare.x)
     lifted = np.asarray(lift)
     want = np.array([t[np.flatnonzero(lifted[:, i])[0]] if lifted[:, i].any() else np.inf
@@ -122,10 +122,10 @@ def test_a_fixed_step_solve_records_what_the_saved_states_give():
     assert bool(np.asarray(low).any()) == np.isfinite(float(bare.regime.low_speed))
     assert np.isinf(float(bare.regime.reversing)) and (x[:, I_VX] > 0).all()
     np.testing.assert_array_equal(np.asarray(regime_exits(bare, P, TRUCK).lift_off), want)
-    # with the stages as a loop, or fewer saves than steps, nothing is observed in the step
-    staged = jt.simulate(TRUCK, sc, P, solve=solve.replace(scan_stages=True), ts=ts,
-                         outputs=False)
-    assert staged.regime is None
-    np.testing.assert_array_equal(np.asarray(regime_exits(staged, P, TRUCK).lift_off), want)
+    # with fewer saves than steps (as with the stages as a loop, or the scalar form) nothing
+    # is observed in the step: the flags come after, at the saved states
     sparse = jt.simulate(TRUCK, sc, P, solve=solve, ts=ts[::2], outputs=False)
-    assert sparse.regime is None and np.isfinite(regime_exits(sparse, P, TRUCK).lift_off).any()
+    assert sparse.regime is None
+    later = eqx.filter_jit(regime_exits)(sparse, P, TRUCK)
+    np.testing.assert_array_equal(np.asarray(later.lift_off),
+                                  np.ceil(want / 0.04 - 1e-9) * 0.04)
