@@ -219,7 +219,7 @@ class _Collect:
                 dest[start:stop] = np.asarray(a)[:stop - start]
                 continue
             for shard in a.addressable_shards:
-                lo, hi, _ = shard.index[0].indices(a.shape[0]) if shard.index else (0, 1, 1)
+                lo, hi, _ = shard.index[0].indices(a.shape[0])  # (every leaf has N first)
                 lo, hi = start + lo, min(start + hi, stop)
                 if hi > lo:
                     dest[lo:hi] = np.asarray(shard.data)[:hi - lo]
