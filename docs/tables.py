@@ -197,15 +197,21 @@ def plan_realtime() -> str:
     d = _load(BENCH_PLANNING)
     rows = [[str(c["models"]), _g(c["compile_s"], 3), _ms(c["forward_risk_median_s"]),
              _ms(c["iteration_median_s"]), _g(c["gradient_over_forward"], 3),
-             _ms(c["decision_median_s"]), _g(c["realtime_ratio"], 3), str(c["iterations_in_1s"])]
+             _ms(c["decision_median_s"]), _g(c["realtime_ratio"], 3), str(c["iterations_in_1s"]),
+             _ms(c["adaptive"]["iteration_median_s"]), _g(c["adaptive"]["compile_s"], 3),
+             _g(c["iteration_vs_adaptive"], 2)]
             for c in d["cases"].values()]
     head = ["models (N + nominal)", "compile [s]", "risk, forward [ms]", "one iteration [ms]",
             "iteration / forward", f"decision ({d['settings']['iterations']} iterations) [ms]",
-            "decision / 1 s", "iterations in 1 s"]
+            "decision / 1 s", "iterations in 1 s", "adaptive: one iteration [ms]",
+            "adaptive: compile [s]", "iteration, fixed / adaptive"]
     m = d["machine"]
     return "\n".join([_table(head, rows), "",
                       f"*{m['processor']}, {m['cpu_count']} cores, {m['devices']} device(s), "
-                      f"{m['dtype']}.*", _source(BENCH_PLANNING, m["command"], m["date"])])
+                      f"{m['dtype']}; predictions in fixed RK4 steps of "
+                      f"{d['settings']['step_s']:g} s, the adaptive baseline Tsit5 at rtol "
+                      f"{d['settings']['rtol']:g}.*", _source(BENCH_PLANNING, m["command"],
+                                                             m["date"])])
 
 
 def env_throughput() -> str:

@@ -6,6 +6,7 @@ the command line on the overtake."""
 
 import dataclasses
 import json
+import logging
 import math
 import warnings
 
@@ -40,6 +41,7 @@ P = jt.TruckParams.nominal()
 MODEL = jt.TractorSemitrailer()
 IC = jt.increasing_curve()
 V = 12.5  # [m/s] the increasing curve's speed
+RK4_RISK_RTOL = 1e-3  # the fixed-step risk against the adaptive one at tolerances 1e-9
 
 
 def _bank(n: int, seed: int = 1):
@@ -93,10 +95,11 @@ def test_cvar_is_the_mean_of_the_worst_fraction():
 
 @pytest.fixture(scope="module")
 def gradients(in_the_curve):
-    """The risk gradients of a plan that slows and swings out, over 4 models, at tight
-    tolerances (so a central difference sees the same solution as the derivative)."""
+    """The risk gradients of a plan that slows and swings out, over 4 models, with the
+    default fixed-step predictions (a central difference sees the same steps as the
+    derivative)."""
     _, x, z, t0 = in_the_curve
-    planner = RobustPlanner(rtol=1e-9, atol=1e-11, beta=20.0, horizon=3.0, tail=1.0)
+    planner = RobustPlanner(beta=20.0, horizon=3.0, tail=1.0)
     plan = Plan(jnp.array([V, 12.0, 11.5, 11.0]), jnp.array([0.0, -0.2, -0.4, -0.4]))
     bank = _bank(3)
     rg = risk_gradients(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0, planner=planner)
@@ -133,6 +136,29 @@ def test_risk_gradients_match_central_differences(gradients):
         assert rg.wrt_params.trailer.h[i] > 0  # a higher trailer CoG rolls and loads more
     np.testing.assert_allclose(np.sum(rg.wrt_models.trailer.h, axis=1), rg.wrt_params.trailer.h)
     assert rg.wrt_plan.offset.shape == (len(PLAN_INDICATORS), 4)
+
+
+@pytest.mark.extended
+def test_fixed_step_predictions_match_the_adaptive_solve(gradients, caplog):
+    """A second method: the risk of the default fixed RK4 steps (0.05 s) against Tsit5 at
+    tolerances 1e-9, on every indicator and model; and a second call with a new plan
+    compiles nothing."""
+    planner, plan, bank, (x, z, t0), rg = gradients
+    exact = plan_risk(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0,
+                      planner=dataclasses.replace(planner, step=None, rtol=1e-9, atol=1e-11))
+    mine = plan_risk(MODEL, IC, plan, bank, x0=x, z0=z, t0=t0, planner=planner)
+    np.testing.assert_allclose(mine.peak, exact.peak, rtol=RK4_RISK_RTOL)
+    np.testing.assert_allclose(mine.progress, exact.progress, rtol=1e-6)
+    again = Plan(plan.speed - 0.5, plan.offset)
+    jax.config.update("jax_log_compiles", True)
+    try:
+        with caplog.at_level(logging.WARNING):
+            rg2 = risk_gradients(MODEL, IC, again, bank, x0=x, z0=z, t0=t0, planner=planner)
+    finally:
+        jax.config.update("jax_log_compiles", False)
+    compiles = [r.getMessage() for r in caplog.records if "Compiling" in r.getMessage()]
+    assert not compiles, compiles
+    assert not np.allclose(rg2.risk, rg.risk)
 
 
 @pytest.mark.extended
@@ -297,6 +323,34 @@ def test_the_table_of_plants_that_never_complete_is_nan_without_a_warning():
     assert rows["plants that completed the route [%]"] == [100.0, 100.0, 0.0]
     assert checks["trailer inside its lane on every plant"]
     assert not checks["completes no later than the rule"]
+
+
+def _rk4_gain(z):
+    return abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def test_the_prediction_step_keeps_rk4_stable_at_the_top_speed():
+    """The fastest mode of the closed loop (the tyres' slip relaxation), from the eigenvalues
+    of the field's Jacobian at the overtake's start (65 km/h), scaled to its top speed (85
+    km/h; the rate is proportional to speed): RK4 at the default 0.05 s is unstable there,
+    so the planner shortens the step to one whose RK4 gain is below 1 at the top speed; on
+    the increasing curve (45 km/h) it keeps 0.05 s, stable."""
+    from jaxtruck.safety._planning import top_speed
+
+    for sc, kept in ((jt.overtake(), False), (IC, True)):
+        x0 = sc.initial_state(P)
+        loop = jt.sim.ClosedLoop(MODEL, sc.controller, x0.shape[0])
+        jac = jax.jacfwd(lambda y: loop.field(0.0, y, P))(loop.initial(x0, P))
+        ev = np.linalg.eigvals(np.asarray(jac))
+        fastest = ev[np.argmax(np.abs(ev))] * top_speed(sc) / float(x0[0])
+        assert fastest.real < 0 and abs(fastest.imag) < 1e-6 * abs(fastest)
+        step = RobustPlanner().fitted(sc, P).step
+        assert step is not None and _rk4_gain(fastest * step) < 0.99
+        assert (step == 0.05) == kept and (_rk4_gain(fastest * 0.05) < 1.0) == kept
+        assert math.isclose(RobustPlanner().dt / step, round(RobustPlanner().dt / step))
+    assert RobustPlanner(step=None).fitted(IC, P).step is None
+    with pytest.raises(ParameterError, match=r"step = 0.03 \[s\]"):
+        RobustPlanner(step=0.03)
 
 
 def test_settings_are_checked_with_units():

@@ -28,6 +28,8 @@ def register(sub):
       + ", ".join(METHODS) + " (none always runs: it sets the route's end)")
     a("--iterations", type=int, default=8, help="Adam steps per decision")
     a("--offset-max", type=float, default=1.0, help="largest lateral offset either way [m]")
+    a("--prediction-step", type=float, default=0.05, help="the predictions' fixed RK4 step "
+      "[s], a divisor of 0.1; 0: the adaptive solver at rtol 1e-4, atol 1e-6")
     pl.add_limits(p)
     c.add_devices(p, "plants")
     c.add_out(p, "PLAN.npz", "DIR")
@@ -41,6 +43,8 @@ def run(args) -> int:
     c.check_args(args, files=("out", "summary"), dirs=("plot",))
     c.at_least(1, plants=args.plants, samples=args.samples)
     c.at_least(1, iterations=args.iterations)
+    if not args.prediction_step >= 0:
+        raise c.UsageError(f"--prediction-step must be >= 0 [s], got {args.prediction_step}")
     if not 0 < args.eps < 1:
         raise c.UsageError(f"--eps must lie in (0, 1) (a fraction), got {args.eps}")
     c.positive(offset_max=(args.offset_max, "m"), roll_limit=(args.roll_limit, "deg"),
@@ -56,7 +60,7 @@ def run(args) -> int:
                            f"{args.scenario}")
     limits = Limits.from_degrees(args.roll_limit, args.ltr_limit)
     planner = RobustPlanner(limits=limits, iterations=args.iterations,
-                            offset_max=args.offset_max)
+                            offset_max=args.offset_max, step=args.prediction_step or None)
     rule = SpeedAdaptation(limits=limits)
     print(f"{scenario.name}: {args.plants} true plants and {args.samples} models from "
           f"U(mu -+ {100 * args.eps:g} % mu) over {', '.join(wrt)}; methods "

@@ -47,7 +47,7 @@ class OnlinePlanner:
                              f"a path); {scenario.name!r} has "
                              f"{type(scenario.controller).__name__}")
         _batch_size(models, "models")
-        self.planner = RobustPlanner() if planner is None else planner
+        self.planner = (RobustPlanner() if planner is None else planner).fitted(scenario, models)
         self.budget = self.planner.interval if budget is None else float(budget)
         if not self.budget >= 0:
             raise ParameterError(f"OnlinePlanner budget = {budget} [s] must be >= 0")

@@ -37,8 +37,8 @@ def _setup(scenario, models, x0, z0, planner, solve):
     nominal = jax.tree.map(lambda a: a[0], models)
     x0 = scenario.initial_state(nominal) if x0 is None else jnp.asarray(x0)
     z0 = scenario.controller.init(x0, nominal) if z0 is None else jnp.asarray(z0)
-    return (x0, z0, RobustPlanner() if planner is None else planner,
-            solve_config(solve, "plan_risk", {}))
+    planner = (RobustPlanner() if planner is None else planner).fitted(scenario, models)
+    return x0, z0, planner, solve_config(solve, "plan_risk", {})
 
 
 def plan_risk(model: TractorSemitrailer, scenario: Scenario, plan: Plan, models: TruckParams,
@@ -48,8 +48,13 @@ def plan_risk(model: TractorSemitrailer, scenario: Scenario, plan: Plan, models:
     scenario's start) at time `t0` [s], predicted with `models` (a batch, leading axis M;
     member 0 is taken as the nominal one), with the risk measure and tolerances of `planner`."""
     x0, z0, planner, solve = _setup(scenario, models, x0, z0, planner, solve)
-    return eqx.filter_jit(planner.risk)(model, scenario, plan, x0, z0, jnp.asarray(t0),
-                                        models, solve, jnp.asarray(scenario.route_end))
+    return _risk(planner, model, scenario, plan, x0, z0, jnp.asarray(t0, x0.dtype), models,
+                 solve, jnp.asarray(scenario.route_end))
+
+
+@eqx.filter_jit
+def _risk(planner: RobustPlanner, *args) -> PlanRisk:
+    return planner.risk(*args)
 
 
 def risk_gradients(model: TractorSemitrailer, scenario: Scenario, plan: Plan,
@@ -59,21 +64,26 @@ def risk_gradients(model: TractorSemitrailer, scenario: Scenario, plan: Plan,
     """The risk of `plan` (as `plan_risk`) and its Jacobian, by reverse mode through the
     ensemble's closed-loop solves (one backward pass per indicator)."""
     x0, z0, planner, solve = _setup(scenario, models, x0, z0, planner, solve)
-    route_end = jnp.asarray(scenario.route_end)
     dyn, static = eqx.partition(models, eqx.is_inexact_array)
-
-    def risk(knots, dyn):
-        p = Plan(knots[0], knots[1], spacing=plan.spacing)
-        bank = eqx.combine(dyn, static)
-        r = planner.risk(model, scenario, p, x0, z0, jnp.asarray(t0, x0.dtype), bank,
-                         solve, route_end).risk
-        return r, r
-
     knots = jnp.stack([plan.speed, plan.offset])
-    (d_knots, d_models), value = eqx.filter_jit(jax.jacrev(risk, argnums=(0, 1),
-                                                           has_aux=True))(knots, dyn)
+    (d_knots, d_models), value = _jacobian(planner, model, scenario, knots, plan.spacing, dyn,
+                                           static, x0, z0, jnp.asarray(t0, x0.dtype), solve,
+                                           jnp.asarray(scenario.route_end))
     wrt_models = eqx.combine(d_models, static)
     wrt_params = eqx.combine(jax.tree.map(lambda a: jnp.sum(a, axis=1), d_models), static)
     return RiskGradients(risk=value, wrt_plan=Plan(d_knots[:, 0], d_knots[:, 1],
                                                    spacing=plan.spacing),
                          wrt_params=wrt_params, wrt_models=wrt_models)
+
+
+@eqx.filter_jit
+def _jacobian(planner, model, scenario, knots, spacing, dyn, static, x0, z0, t0, solve,
+              route_end):
+    # one module-level function, so that a second call with the same shapes compiles nothing
+    def risk(knots, dyn):
+        p = Plan(knots[0], knots[1], spacing=spacing)
+        r = planner.risk(model, scenario, p, x0, z0, t0, eqx.combine(dyn, static), solve,
+                         route_end).risk
+        return r, r
+
+    return jax.jacrev(risk, argnums=(0, 1), has_aux=True)(knots, dyn)

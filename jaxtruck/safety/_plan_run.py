@@ -134,7 +134,7 @@ def plan_run(model: TractorSemitrailer, scenario: Scenario, plants: TruckParams,
     the robust planner (see `RobustPlanner`), whose models are `nominal` (member 0) and
     `models` (a batch, leading axis N). `duration` [s]: default 1.25 times the scenario's,
     rounded up to whole decisions; `devices`: the plants are split over these; `solve`: the
-    true plants' `SolveConfig` (the predictions use it at the planner's tolerances)."""
+    true plants' `SolveConfig` (the predictions use `RobustPlanner.prediction_solve`)."""
     solve = solve_config(solve, "plan_run", {})
     planner = RobustPlanner() if planner is None else planner
     if not isinstance(scenario.controller, PathFollower) or scenario.path is None:
@@ -151,6 +151,7 @@ def plan_run(model: TractorSemitrailer, scenario: Scenario, plants: TruckParams,
     v_ref = v_max if planner.v_ref is None else planner.v_ref
     bank = jax.tree.map(lambda a, b: jnp.concatenate([jnp.asarray(a)[None], b]),
                         nominal, models)
+    planner = planner.fitted(scenario, bank)
     mesh = device_mesh(devices)
     n_dev = 1 if mesh is None else mesh.size
     idx = np.minimum(np.arange(-(-n_plants // n_dev) * n_dev), n_plants - 1)

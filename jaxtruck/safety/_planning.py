@@ -28,6 +28,9 @@ log(T) / beta: 0.04 at the defaults), and over the models to the conditional val
 CVaR at level `alpha` (0.9: the mean of the worst 10 % of the models, the boundary model
 weighted by its fraction). A model whose solve fails counts as ratio `failed_ratio` (2, an
 exceedance) without a gradient. Only the road of the manoeuvre counts (as for the rule).
+The predictions run in fixed RK4 steps of `step` (`RobustPlanner.prediction_solve`), no
+longer than RK4's stability allows for the tyres' slip relaxation at the scenario's top
+speed (`RobustPlanner.fitted`), or with `step` None in the plants' adaptive solver.
 
 **The objective** (`RobustPlanner.objective`): minus the progress of the nominal model (arc
 length gained over the horizon, over `v_ref` times the horizon), plus a comfort term (mean
@@ -53,7 +56,16 @@ import jax.numpy as jnp
 
 from .._core import as_float as _f, is_concrete as _concrete
 from ..model import ParameterError, TractorSemitrailer, TruckParams
-from ..sim import PathFollower, Planned, Resumed, Scenario, SolveConfig, Trajectory, simulate
+from ..sim import (
+    RK4,
+    PathFollower,
+    Planned,
+    Resumed,
+    Scenario,
+    SolveConfig,
+    Trajectory,
+    simulate,
+)
 from ._indicators import Limits, severity, unit_lane_ratios
 
 
@@ -127,7 +139,11 @@ class RobustPlanner(eqx.Module):
     - `v_ref` [m/s] (the scenario's top speed when None), `accel_ref` [m/s^2] (0.5),
       `offset_rate_ref` [m/s] (0.5), `comfort` (0.05), `centring` (0.01), `penalty` (1000);
     - `iterations` (8) Adam steps per decision at `learning_rate` (0.3, in theta);
-    - `rtol`, `atol`: the predictions' solver tolerances;
+    - `step` [s] (0.05): the predictions' longest fixed RK4 step (`rk4_scan`; a divisor of
+      `dt`; `fitted` shortens it where RK4 would be unstable at the scenario's top speed);
+      None: the true plants' adaptive solver at `rtol`, `atol` [-, state units] (1e-4,
+      1e-6). On the increasing curve the fixed steps' iteration costs about a third of the
+      adaptive one's, for the same plan (the guide's planning page);
     - `switches`: None, or (set by `shared`) `indicators` and `plan_offset` as an array.
     """
 
@@ -157,6 +173,7 @@ class RobustPlanner(eqx.Module):
     penalty: float = eqx.field(static=True, default=1000.0)
     iterations: int = eqx.field(static=True, default=8)
     learning_rate: float = eqx.field(static=True, default=0.3)
+    step: float | None = eqx.field(static=True, default=0.05)
     rtol: float = eqx.field(static=True, default=1e-4)
     atol: float = eqx.field(static=True, default=1e-6)
     switches: jax.Array | None = None
@@ -187,6 +204,10 @@ class RobustPlanner(eqx.Module):
         if not self.tail >= 0 or abs(round(self.tail / self.dt) * self.dt - self.tail) > 1e-9:
             raise ParameterError(f"RobustPlanner.tail = {self.tail} [s] must be >= 0 and a "
                                  f"multiple of dt = {self.dt} [s]")
+        if self.step is not None and (not self.step > 0 or abs(
+                round(self.dt / self.step) * self.step - self.dt) > 1e-9):
+            raise ParameterError(f"RobustPlanner.step = {self.step} [s] must be > 0 and divide "
+                                 f"dt = {self.dt} [s] (or None: the adaptive solver)")
         if abs(round(self.interval / self.dt) * self.dt - self.interval) > 1e-9:
             raise ParameterError(f"RobustPlanner.interval = {self.interval} [s] must be a "
                                  f"multiple of dt = {self.dt} [s]")
@@ -271,14 +292,38 @@ class RobustPlanner(eqx.Module):
         n = round(length / self.dt)
         ts = t0 + jnp.linspace(0.0, length, n + 1, dtype=x.dtype)
         ctrl = Resumed(self.with_tail(plan).controller(scenario.controller, t0), z)
-        tr = simulate(model, scenario, params, solve=solve.replace(rtol=self.rtol, atol=self.atol),
-                      x0=x, ts=ts, controller=ctrl, throw=False, validate=False, outputs=True)
+        tr = simulate(model, scenario, params, solve=self.prediction_solve(solve), x0=x, ts=ts,
+                      controller=ctrl, throw=False, validate=False, outputs=True)
         assert tr.path is not None
         ratio = plan_ratios(tr, params, self.limits, scenario.path.lane_width)
         on_route = jnp.cumprod(tr.path.s <= route_end).astype(bool)
         counted = on_route[:, None] & ((ts <= t0 + self.horizon + 0.5 * self.dt)[:, None]
                                        | self._in_tail()[None, :])
         return jnp.where(counted, ratio, 0.0), tr.path.s, tr.success
+
+    def prediction_solve(self, solve: SolveConfig) -> SolveConfig:
+        """The predictions' `SolveConfig`: fixed RK4 steps of `step` over the horizon and the
+        tail (`scan_stages`), or `solve` at the planner's tolerances when `step` is None."""
+        if self.step is None:
+            return solve.replace(rtol=self.rtol, atol=self.atol)
+        # the stages as a loop: the field and its derivative are compiled once, not four times
+        return solve.replace(solver=RK4(), dt0=self.step, scan_stages=True,
+                             fixed_steps=round((self.horizon + self.tail) / self.step))
+
+    def fitted(self, scenario: Scenario, models: TruckParams) -> "RobustPlanner":
+        """This planner with `step` shortened, where needed, to the longest divisor of `dt`
+        at which RK4 stays stable for the tyres' slip relaxation at the scenario's top speed:
+        the relaxation's rate v / sigma times the step at most 2.5, inside RK4's real-axis
+        bound 2.79 (at 45 km/h with sigma = 0.3 m the rate is 42 1/s, the fastest mode of
+        the closed loop). Unchanged with `step` None, or when the scenario's speed or the
+        models' `sigma` are traced."""
+        sigma = models.axles.sigma
+        v = top_speed(scenario)
+        if self.step is None or not _concrete(sigma) or not v > 0:
+            return self
+        n = math.ceil(self.dt / min(self.step, 2.5 * float(jnp.min(sigma)) / v) - 1e-9)
+        return self if n == round(self.dt / self.step) else dataclasses.replace(
+            self, step=self.dt / n)
 
     def _in_tail(self) -> jax.Array:
         return jnp.array([i in self.tail_indicators for i in PLAN_INDICATORS])
