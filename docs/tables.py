@@ -172,6 +172,14 @@ def _without_paths(command: str) -> str:
     return " ".join(out)
 
 
+def _predictions(planner: dict) -> str:
+    """The planner's predictions: fixed RK4 steps, or (`step` None, or a file written before
+    the setting existed) the adaptive solver."""
+    if planner.get("step") is None:
+        return f"adaptive predictions (Tsit5, rtol {planner['rtol']:g})"
+    return f"predictions in RK4 steps of at most {planner['step']:g} s"
+
+
 def plan_comparison(path: Path = PLAN_IC) -> str:
     """The four methods on the same unknown plants, one column each, and the targets."""
     d = _load(path)
@@ -185,11 +193,21 @@ def plan_comparison(path: Path = PLAN_IC) -> str:
             f"{100 * d['eps']:g} % mu) over the paper's six parameters, seed {d['seed']}, "
             f"{d['scenario']}; planner: {d['planner']['iterations']} Adam steps a decision, "
             f"horizon {d['planner']['horizon']:g} s, tail {d['planner']['tail']:g} s, "
-            f"offset at most {d['planner']['offset_max']:g} m; "
+            f"offset at most {d['planner']['offset_max']:g} m, {_predictions(d['planner'])}; "
             f"{_g(d['timings_s']['comparison'], 3)} s on {meta['cpu_count']} CPU cores.")
     return "\n".join([head, "", _table([""] + [_METHOD_NAMES[m] for m in methods], rows), "",
                       f"Targets for (iv): {targets}.", "",
-                      _source(path, _without_paths(meta["command"]), meta["date"])])
+                      _source(path, _without_paths(meta["command"]), meta["date"])
+                      + _rerun(d["planner"], _without_paths(meta["command"]))])
+
+
+def _rerun(planner: dict, command: str) -> str:
+    """For a file written when the adaptive predictions were the default: the command that
+    runs the same planner now."""
+    if "step" in planner:
+        return ""
+    return (f" *It predates the fixed-step predictions; `{command} --prediction-step 0` runs "
+            f"the same planner now.*")
 
 
 def plan_realtime() -> str:
