@@ -142,7 +142,7 @@ class RobustPlanner(eqx.Module):
     - `step` [s] (0.05): the predictions' longest fixed RK4 step (`rk4_scan`; a divisor of
       `dt`; `fitted` shortens it where RK4 would be unstable at the scenario's top speed);
       None: the true plants' adaptive solver at `rtol`, `atol` [-, state units] (1e-4,
-      1e-6). On the increasing curve the fixed steps' iteration costs 0.6-0.7 of the
+      1e-6). On the increasing curve the fixed steps' iteration costs 0.57-0.72 of the
       adaptive one's, for the same plan (the guide's planning page);
     - `switches`: None, or (set by `shared`) `indicators` and `plan_offset` as an array.
     """
