@@ -5,7 +5,8 @@
 - `docs/data/paper-report-quick-linear.json`, `paper-report-quick-mf.json`: the `report.json`
   of `jaxtruck paper --quick` with the linear tyre and with `--tyres mf`;
 - `docs/data/plan-ic.json`, `plan-ot.json`: written by `jaxtruck plan --summary FILE` (the
-  planner against the rule on the increasing curve and on the overtake);
+  planner against the rule on the increasing curve and on the overtake, eps 15 %), and
+  `plan-ic-eps10.json` and the like: the same at another eps;
 - `docs/data/bench-planning.json`: written by `python benchmarks/bench_planning.py --out FILE`;
 - `docs/data/bench-env.json`: written by `python benchmarks/bench_env.py --out FILE`;
 - `docs/data/learn-apg.json`: written by `jaxtruck learn --summary FILE`;
@@ -177,6 +178,8 @@ def _predictions(planner: dict) -> str:
     the setting existed) the adaptive solver."""
     if planner.get("step") is None:
         return f"adaptive predictions (Tsit5, rtol {planner['rtol']:g})"
+    if "step_used" in planner:
+        return f"predictions in RK4 steps of {planner['step_used']:g} s"
     return f"predictions in RK4 steps of at most {planner['step']:g} s"
 
 
@@ -208,6 +211,38 @@ def _rerun(planner: dict, command: str) -> str:
         return ""
     return (f" *It predates the fixed-step predictions; `{command} --prediction-step 0` runs "
             f"the same planner now.*")
+
+
+def plan_by_eps() -> str:
+    """Every committed comparison (`plan-*.json`), one row per scenario and eps: the rule
+    against the planners on the limits, the trailer's lane and speed."""
+    files = sorted(DATA.glob("plan-*.json"),
+                   key=lambda p: (_load(p)["scenario"] != "increasing-curve", _load(p)["eps"]))
+    rows = []
+    for path in files:
+        d = _load(path)
+        t = d["table"]
+        both = lambda row, ms=("rule", "plan-speed-offset"): " / ".join(  # noqa: E731
+            _g(t[row][m], 3) for m in ms)
+        rows.append([d["scenario"], f"{100 * d['eps']:g}", str(d["plants"]), str(d["samples"]),
+                     both("plants exceeding the roll limit [%]", ("none",) + _IV),
+                     both("plants exceeding the LTR limit [%]", ("none",) + _IV),
+                     both("plants with the trailer outside its lane [%]",
+                          ("rule", "plan-speed", "plan-speed-offset")),
+                     both("trailer's worst lane margin, min [m]"),
+                     both("mean speed, mean [km/h]"),
+                     _g(t["plants that completed the route [%]"]["plan-speed-offset"], 3),
+                     _predictions(d["planner"]), f"`{path.name}`"])
+    head = ["scenario", "eps [%]", "plants", "models", "roll exceeded [%], (i) / (ii) / (iv)",
+            "LTR exceeded [%], (i) / (ii) / (iv)", "trailer out of lane [%], (ii) / (iii) / (iv)",
+            "trailer's worst margin [m], (ii) / (iv)", "mean speed [km/h], (ii) / (iv)",
+            "(iv) completed [%]", "planner's predictions", "file"]
+    return (_table(head, rows) + "\n\n*Each row from its file in `docs/data/`, written by "
+            "`jaxtruck plan --scenario NAME --plants P --samples N --eps EPS --summary FILE` "
+            "with the row's values (the file's own command line is in its `machine` entry).*")
+
+
+_IV = ("rule", "plan-speed-offset")
 
 
 def plan_realtime() -> str:
@@ -613,6 +648,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "paper-claims-by-tyre": paper_claims_by_tyre,
     "plan-comparison": plan_comparison,
     "plan-comparison-ot": lambda: plan_comparison(PLAN_OT),
+    "plan-by-eps": plan_by_eps,
     "plan-realtime": plan_realtime,
     "env-throughput": env_throughput,
     "learn-apg": learn_apg,

@@ -101,6 +101,20 @@ def test_the_planning_tables_come_from_the_command_and_the_benchmark():
         for row in d["table"]:
             assert row.replace("|", "\\|") in text
         assert all(k in text for k in d["checks"])
+    files = sorted(tables.DATA.glob("plan-*.json"))
+    assert tables.PLAN_IC in files and tables.PLAN_OT in files
+    by_eps = tables.make("plan-by-eps").splitlines()
+    for path in files:  # one row per comparison, with its scenario, eps and plants
+        d = tables._load(path)
+        assert d["machine"]["command"].startswith("jaxtruck plan")
+        words = d["machine"]["command"].split()
+        assert float(words[words.index("--eps") + 1]) == d["eps"]
+        assert words[words.index("--scenario") + 1] == d["scenario"]
+        row = [r for r in by_eps if f"`{path.name}`" in r]
+        assert len(row) == 1
+        cells = [c.strip() for c in row[0].split("|")]
+        assert cells[1:5] == [d["scenario"], f"{100 * d['eps']:g}", str(d["plants"]),
+                              str(d["samples"])]
     b = tables._load(tables.BENCH_PLANNING)
     assert b["machine"]["command"].startswith("python benchmarks/bench_planning.py")
     assert sorted(c["models"] for c in b["cases"].values()) == [21, 51, 101]

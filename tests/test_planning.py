@@ -444,6 +444,9 @@ def test_plan_cli_on_the_overtake_writes_its_layout_and_summary(tmp_path, capsys
     s = json.loads(summary.read_text())
     assert s["methods"] == ["none", "rule", "plan-speed-offset"] and s["plants"] == 1
     assert s["machine"]["command"].startswith("jaxtruck plan") and s["planner"]["iterations"] == 2
+    # at the overtake's 85 km/h the default 0.05 s puts the tyres' relaxation (v / sigma,
+    # sigma 0.3 m) at 3.9 outside RK4's real-axis bound 2.79: the runs shorten it to 0.025 s
+    assert s["planner"]["step"] == 0.05 and s["planner"]["step_used"] == pytest.approx(0.025)
     assert set(s["checks"]) == {"no more exceedances than the rule",
                                 "trailer inside its lane on every plant",
                                 "completes no later than the rule"}

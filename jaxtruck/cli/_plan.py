@@ -82,6 +82,8 @@ def run(args) -> int:
     print(f"timings [s]: {s['timings_s']}")
     settings = {f.name: _plain(getattr(planner, f.name)) for f in dataclasses.fields(planner)
                 if f.name != "limits"}
+    # the step the predictions used, after the shortening for RK4 stability at the top speed
+    settings["step_used"] = next((r.step for r in cmp.runs.values()), settings["step"])
     arrays = cmp.arrays()
     meta = lambda: c.run_metadata(  # noqa: E731
         args, params, scenario, eps=args.eps, wrt=list(wrt), plants=args.plants,

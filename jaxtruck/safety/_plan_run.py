@@ -35,7 +35,8 @@ class PlannedRun(eqx.Module):
     `PLAN_INDICATORS` for the plan kept and for the plan it started from (the previous one
     moved on); `safe` `(P, K)` whether a safe plan was found; `excess` `(P, K)` the largest
     risk above the target; `step_status` `(P, K)` as `AdaptedRun`'s; `state_names`,
-    `indicators` (the constraining ones) as used.
+    `indicators` (the constraining ones) as used; `step` [s] the predictions' fixed step as
+    used (after `RobustPlanner.fitted`; None: adaptive).
     """
 
     t: np.ndarray
@@ -57,6 +58,7 @@ class PlannedRun(eqx.Module):
     step_status: np.ndarray
     state_names: tuple[str, ...] = eqx.field(static=True)
     indicators: tuple[str, ...] = eqx.field(static=True)
+    step: float | None = eqx.field(static=True, default=None)
 
     def state(self, name: str) -> np.ndarray:
         """`(P, T)` the state `name` along the run."""
@@ -166,7 +168,7 @@ def plan_run(model: TractorSemitrailer, scenario: Scenario, plants: TruckParams,
     return PlannedRun(t=np.arange(n_t) * scenario.dt_save,
                       t_decision=np.arange(n_decisions) * planner.interval,
                       state_names=model.state_names(nominal), indicators=planner.indicators,
-                      **out)
+                      step=planner.step, **out)
 
 
 def lane_margins(scenario: Scenario, x, params: TruckParams) -> np.ndarray:
