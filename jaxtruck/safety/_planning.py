@@ -27,7 +27,8 @@ horizon to a smooth maximum (log-sum-exp at sharpness `beta`, above the maximum 
 log(T) / beta: 0.055 at the defaults, T = 81 samples of 8 s), and over the models to the
 conditional value at risk CVaR at level `alpha` (0.9: the mean of the worst 10 % of the
 models, the boundary model weighted by its fraction). A model whose solve fails counts as
-ratio `failed_ratio` (2, an exceedance) without a gradient. Only the road of the manoeuvre counts (as for the rule).
+ratio `failed_ratio` (2, an exceedance) without a gradient. Only the road of the manoeuvre
+counts (as for the rule).
 The predictions run in fixed RK4 steps of `step` (`RobustPlanner.prediction_solve`), no
 longer than RK4's stability allows for the tyres' slip relaxation at the scenario's top
 speed (`RobustPlanner.fitted`), or with `step` None in the plants' adaptive solver.
