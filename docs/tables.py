@@ -200,17 +200,7 @@ def plan_comparison(path: Path = PLAN_IC) -> str:
             f"{_g(d['timings_s']['comparison'], 3)} s on {meta['cpu_count']} CPU cores.")
     return "\n".join([head, "", _table([""] + [_METHOD_NAMES[m] for m in methods], rows), "",
                       f"Targets for (iv): {targets}.", "",
-                      _source(path, _without_paths(meta["command"]), meta["date"])
-                      + _rerun(d["planner"], _without_paths(meta["command"]))])
-
-
-def _rerun(planner: dict, command: str) -> str:
-    """For a file written when the adaptive predictions were the default: the command that
-    runs the same planner now."""
-    if "step" in planner:
-        return ""
-    return (f" *It predates the fixed-step predictions; `{command} --prediction-step 0` runs "
-            f"the same planner now.*")
+                      _source(path, _without_paths(meta["command"]), meta["date"])])
 
 
 def plan_by_eps() -> str:
@@ -222,16 +212,14 @@ def plan_by_eps() -> str:
     for path in files:
         d = _load(path)
         t = d["table"]
-        both = lambda row, ms=("rule", "plan-speed-offset"): " / ".join(  # noqa: E731
-            _g(t[row][m], 3) for m in ms)
         rows.append([d["scenario"], f"{100 * d['eps']:g}", str(d["plants"]), str(d["samples"]),
-                     both("plants exceeding the roll limit [%]", ("none",) + _IV),
-                     both("plants exceeding the LTR limit [%]", ("none",) + _IV),
-                     both("plants with the trailer outside its lane [%]",
-                          ("rule", "plan-speed", "plan-speed-offset")),
-                     both("trailer's worst lane margin, min [m]"),
-                     both("mean speed, mean [km/h]"),
-                     _g(t["plants that completed the route [%]"]["plan-speed-offset"], 3),
+                     _methods(t["plants exceeding the roll limit [%]"], "none", "rule", "iv"),
+                     _methods(t["plants exceeding the LTR limit [%]"], "none", "rule", "iv"),
+                     _methods(t["plants with the trailer outside its lane [%]"],
+                              "rule", "plan-speed", "iv"),
+                     _methods(t["trailer's worst lane margin, min [m]"], "rule", "iv"),
+                     _methods(t["mean speed, mean [km/h]"], "rule", "iv"),
+                     _methods(t["plants that completed the route [%]"], "iv"),
                      _predictions(d["planner"]), f"`{path.name}`"])
     head = ["scenario", "eps [%]", "plants", "models", "roll exceeded [%], (i) / (ii) / (iv)",
             "LTR exceeded [%], (i) / (ii) / (iv)", "trailer out of lane [%], (ii) / (iii) / (iv)",
@@ -242,7 +230,9 @@ def plan_by_eps() -> str:
             "with the row's values (the file's own command line is in its `machine` entry).*")
 
 
-_IV = ("rule", "plan-speed-offset")
+def _methods(row: dict, *methods: str) -> str:
+    """One table row's values for `methods` ("iv": the planner with offset), a / b / c."""
+    return " / ".join(_g(row["plan-speed-offset" if m == "iv" else m], 3) for m in methods)
 
 
 def plan_realtime() -> str:
