@@ -24,8 +24,8 @@ jax.monitoring.register_event_duration_secs_listener(_count)
 
 
 def add_host_arguments(ap) -> None:
-    """The `--ynn-dots`, `--fusion-emitters` and `--multi-output-fusion` switches every
-    benchmark takes (`set_host_flags`)."""
+    """The `--ynn-dots`, `--fusion-emitters`, `--multi-output-fusion` and `--fused-loops`
+    switches every benchmark takes (`set_host_flags`)."""
     ap.add_argument("--ynn-dots", action="store_true",
                     help="keep XLA's YNNPACK fusions for dots (default off, as the CLI sets "
                          "it: jaxtruck.configure_host)")
@@ -35,18 +35,22 @@ def add_host_arguments(ap) -> None:
     ap.add_argument("--multi-output-fusion", action="store_true",
                     help="let XLA's CPU backend fuse loops with several outputs (default off, "
                          "as the CLI sets it: jaxtruck.configure_host)")
+    ap.add_argument("--fused-loops", action="store_true",
+                    help="compile each small while loop into one kernel (default off, as the "
+                         "CLI sets it: jaxtruck.configure_host)")
 
 
 def set_host_flags(args, devices: int | None = None) -> None:
     """XLA_FLAGS for this process (`jaxtruck._host.host_flags`: `devices` host devices, YNNPACK
     for dots unless --ynn-dots, the earlier fusion emitters unless --fusion-emitters, XLA's
-    multi-output fusion with --multi-output-fusion), before JAX starts its backend (importing
-    it does not)."""
+    multi-output fusion with --multi-output-fusion, fused loops with --fused-loops), before JAX
+    starts its backend (importing it does not)."""
     from jaxtruck._host import host_flags
 
     os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=args.ynn_dots,
                                          fusion_emitters=args.fusion_emitters,
-                                         multi_output_fusion=args.multi_output_fusion)
+                                         multi_output_fusion=args.multi_output_fusion,
+                                         fused_loops=args.fused_loops)
 
 
 def machine() -> dict:

@@ -3,7 +3,7 @@
     python benchmarks/run.py [--cases single,window,throughput,sensitivities,pem,flops,
                               float32,compile_cache] [--repeats 7] [--devices 2]
                              [--sizes 1e2,1e3,1e4] [--chunk-size 512] [--float32]
-                             [--form arrays|scalar] [--out results.json]
+                             [--form arrays|scalar] [--scan-stages] [--out results.json]
 
 One harness (`_harness.py`): compile time apart from run time, a warm-up, medians and minima of
 repeats, every compared case of a table interleaved round-robin in one process; one JSON object
@@ -21,8 +21,8 @@ states of |x - x_ref| / (range of that state in x_ref), against a Dopri8 solve a
 
 XLA_FLAGS are set here before JAX starts, as `jaxtruck.configure_host` sets them (what XLA_FLAGS
 already sets wins): <devices> host devices (the 1-device cases use the first of them), XLA's
-YNNPACK fusions for dots off unless --ynn-dots, and XLA's earlier fusion emitters unless
---fusion-emitters.
+YNNPACK fusions for dots off unless --ynn-dots, XLA's earlier fusion emitters unless
+--fusion-emitters, and with --fused-loops each small while loop compiled into one kernel.
 """
 
 import argparse
@@ -49,6 +49,9 @@ ap.add_argument("--scipy-samples", type=int, default=10,
 ap.add_argument("--out", help="also write the JSON here (atomically)")
 ap.add_argument("--form", default="arrays", choices=("arrays", "scalar"),
                 help="jaxtruck's vector field form (TractorSemitrailer(form=...); default arrays)")
+ap.add_argument("--scan-stages", action="store_true",
+                help="the RK4 scan's four stages as a loop (SolveConfig(scan_stages=True); "
+                     "default written out)")
 ap.add_argument("--float32", action="store_true",
                 help="run in float32 (default float64; the float32 case then is skipped)")
 ap.add_argument("--save", help=argparse.SUPPRESS)  # child: write its window states here
@@ -126,7 +129,7 @@ def jt_solve(kind: str, tol_or_dt: float) -> jt.SolveConfig:
     if kind == "dopri8":
         return jt.SolveConfig(solver=dfx.Dopri8(), rtol=tol_or_dt, atol=tol_or_dt)
     if kind == "rk4-scan":  # the same RK4 steps in a lax.scan (simulate's fixed_steps)
-        return jt.SolveConfig(solver=RK4(), dt0=tol_or_dt,
+        return jt.SolveConfig(solver=RK4(), dt0=tol_or_dt, scan_stages=args.scan_stages,
                               fixed_steps=int(round(T_END / tol_or_dt)))
     return jt.SolveConfig(solver=RK4(), stepsize_controller=dfx.ConstantStepSize(),
                           dt0=tol_or_dt)
@@ -158,7 +161,7 @@ def error(x, ref) -> float:
 RESULT = {"machine": machine(), "workload": {
     "scenario": "open-loop ramp steer 0 -> 8 deg over 5 s, 50 km/h", "kappa": KAPPA,
     "saved_points": len(TS), "parameters": list(FREE), "spread": "+-15 % uniform",
-    "form": args.form}}
+    "form": args.form, "scan_stages": args.scan_stages}}
 ref_fn = jt_single("dopri8", 1e-12)
 REF = None if args.float32 else np.asarray(ref_fn(P)[0])  # (a float32 run has no reference)
 if cb is not None and REF is not None:
@@ -507,6 +510,8 @@ def case_float32():
         cmd += ["--ynn-dots"] if args.ynn_dots else []
         cmd += ["--fusion-emitters"] if args.fusion_emitters else []
         cmd += ["--multi-output-fusion"] if args.multi_output_fusion else []
+        cmd += ["--fused-loops"] if args.fused_loops else []
+        cmd += ["--scan-stages"] if args.scan_stages else []
         cmd += ["--form", args.form]
         proc = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
         if proc.returncode != 0:
@@ -563,7 +568,7 @@ def case_compile_cache():
 
             e = dict(os.environ, XLA_FLAGS=host_flags(
                 ynn_dots=args.ynn_dots, flags="", fusion_emitters=args.fusion_emitters,
-                multi_output_fusion=args.multi_output_fusion))
+                multi_output_fusion=args.multi_output_fusion, fused_loops=args.fused_loops))
             e.update(env)
             proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                   env=e)

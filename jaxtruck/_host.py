@@ -32,6 +32,18 @@ A fourth, off by default: **XLA's multi-output fusion**
 outputs, so a value several kernels read is computed once. It makes derivatives slower; with
 the MLIR emitters and `TractorSemitrailer(form="scalar")` it is the fastest setting measured
 for forward-only ensembles (`python benchmarks/bench_form.py`).
+
+A fifth, off by default: **fused loops**
+(`--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=...`). XLA's CPU backend
+runs a loop body as a sequence of kernels, one call each per iteration: for the RK4 scan over
+a chunk of 50 samples, a few hundred calls per step, whose dispatch, not the arithmetic,
+bounds the time. With this option XLA compiles every while loop that touches less than
+`FUSED_LOOP_BYTES` per iteration and holds no library call (a host callback, a dot handed
+to Eigen) into one kernel: the whole step loop becomes one call. One solve then runs several
+times faster, its derivatives up to a few times, and ensembles gain most with the scalar form
+and the stages as a loop (`SolveConfig(scan_stages=True)`). Every fused loop compiles longer,
+so a run that is mostly compilation (`jaxtruck paper --quick`) is slower with it; see the
+performance page.
 """
 
 import mmap
@@ -44,6 +56,8 @@ YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type"
 EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters"
 EXTRA_FLAG = "--xla_backend_extra_options"
 MOF_OPTION = "xla_cpu_use_multi_output_fusion"
+FUSED_LOOPS_OPTION = "xla_cpu_small_while_loop_byte_threshold"
+FUSED_LOOP_BYTES = 100_000_000  # every RK4 scan of a chunk of `rollout` (512 samples) is below
 
 
 def _jaxlib_knows(flag: str) -> bool:
@@ -74,11 +88,11 @@ def cores() -> int:
 
 def host_flags(devices: int | None = None, *, ynn_dots: bool = False,
                fusion_emitters: bool = False, multi_output_fusion: bool = False,
-               flags: str | None = None) -> str:
+               fused_loops: bool = False, flags: str | None = None) -> str:
     """The XLA_FLAGS `configure_host` would set: `flags` (default the environment's) with
-    the device count (`devices` > 1), the YNNPACK setting, the fusion emitters' and the
-    multi-output fusion added where `flags` does not already name them (what the user set
-    wins)."""
+    the device count (`devices` > 1), the YNNPACK setting, the fusion emitters', the
+    multi-output fusion and the fused loops added where `flags` does not already name them
+    (what the user set wins; `--xla_backend_extra_options` is one flag for the last two)."""
     flags = os.environ.get("XLA_FLAGS", "") if flags is None else flags
     if devices is not None:
         if int(devices) != devices or devices < 1:
@@ -89,13 +103,17 @@ def host_flags(devices: int | None = None, *, ynn_dots: bool = False,
         flags = f"{flags} {YNN_FLAG}="
     if not fusion_emitters and EMITTERS_FLAG not in flags and _jaxlib_knows(EMITTERS_FLAG):
         flags = f"{flags} {EMITTERS_FLAG}=false"
-    if multi_output_fusion and EXTRA_FLAG not in flags and _jaxlib_knows(MOF_OPTION):
-        flags = f"{flags} {EXTRA_FLAG}={MOF_OPTION}"
+    extra = [MOF_OPTION] if multi_output_fusion and _jaxlib_knows(MOF_OPTION) else []
+    if fused_loops and _jaxlib_knows(FUSED_LOOPS_OPTION):
+        extra.append(f"{FUSED_LOOPS_OPTION}={FUSED_LOOP_BYTES}")
+    if extra and EXTRA_FLAG not in flags:
+        flags = f"{flags} {EXTRA_FLAG}={','.join(extra)}"
     return flags.strip()
 
 
 def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
-                   fusion_emitters: bool = False, multi_output_fusion: bool = False) -> str:
+                   fusion_emitters: bool = False, multi_output_fusion: bool = False,
+                   fused_loops: bool = False) -> str:
     """Set this process's XLA_FLAGS for the CPU backend before JAX starts it.
 
     - `devices`: split the host into this many XLA devices (default: leave the count alone;
@@ -107,6 +125,9 @@ def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
       module docstring).
     - `multi_output_fusion`: let XLA's CPU backend fuse loops with several outputs
       (`--xla_backend_extra_options=xla_cpu_use_multi_output_fusion`; default False).
+    - `fused_loops`: compile each small while loop (the RK4 scan of a chunk) into one kernel
+      (`xla_cpu_small_while_loop_byte_threshold`, the same flag; default False; see the
+      module docstring).
 
     Flags already in XLA_FLAGS win. Returns the XLA_FLAGS now set. `RuntimeError` if JAX's
     backend has already started (the flags would be ignored silently)."""
@@ -118,5 +139,6 @@ def configure_host(devices: int | None = None, *, ynn_dots: bool = False,
                            "first, right after the imports")
     os.environ["XLA_FLAGS"] = host_flags(devices, ynn_dots=ynn_dots,
                                          fusion_emitters=fusion_emitters,
-                                         multi_output_fusion=multi_output_fusion)
+                                         multi_output_fusion=multi_output_fusion,
+                                         fused_loops=fused_loops)
     return os.environ["XLA_FLAGS"]

@@ -106,6 +106,18 @@ def host_case(repeat: int = 1, devices=None, sensitivity: bool = False) -> dict:
     return out
 
 
+def hoisted_loop() -> bool:
+    """Whether this process's XLA compiles a `lax.scan` over 10 000 numbers into one kernel (a
+    call marked `xla_cpu_small_call`: `configure_host(fused_loops=True)`; XLA's own threshold
+    fuses only loops of a few hundred bytes)."""
+    import jax
+    import jax.numpy as jnp
+
+    step = lambda c, t: (jnp.sin(c) + t, c)  # noqa: E731
+    f = jax.jit(lambda x: jax.lax.scan(step, x, jnp.arange(20.0))[0])
+    return "xla_cpu_small_call" in f.lower(jnp.ones(10_000)).compile().as_text()
+
+
 def child_process(code: str, out, env_flags: str | None = None, timeout: int = 300) -> dict:
     """Run `code` in a fresh Python process with float64, `helpers` importable and XLA_FLAGS
     set to `env_flags` (None: unset); `code` saves its results with `save(**arrays)` to the

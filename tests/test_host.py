@@ -12,6 +12,7 @@ from jaxtruck._host import (
     DEVICES_FLAG,
     EMITTERS_FLAG,
     EXTRA_FLAG,
+    FUSED_LOOPS_OPTION,
     MOF_OPTION,
     YNN_FLAG,
     _jaxlib_knows,
@@ -45,6 +46,17 @@ def test_multi_output_fusion_only_when_asked_and_the_users_options_win():
     assert host_flags(multi_output_fusion=True, flags=mine).count(EXTRA_FLAG) == 1
 
 
+def test_fused_loops_only_when_asked_share_the_extra_options_flag():
+    assert FUSED_LOOPS_OPTION not in host_flags(multi_output_fusion=True, flags="")
+    both = host_flags(multi_output_fusion=True, fused_loops=True, flags="")
+    if _jaxlib_knows(FUSED_LOOPS_OPTION) and _jaxlib_knows(MOF_OPTION):
+        assert both.count(EXTRA_FLAG) == 1  # XLA reads the flag once: one list of options
+        assert f"{EXTRA_FLAG}={MOF_OPTION},{FUSED_LOOPS_OPTION}=" in both
+    mine = f"{EXTRA_FLAG}=xla_cpu_some_option"
+    assert host_flags(fused_loops=True, flags=mine).count(EXTRA_FLAG) == 1
+    assert FUSED_LOOPS_OPTION not in host_flags(fused_loops=True, flags=mine)  # the user's win
+
+
 def test_flag_detection_reads_this_jaxlib():
     assert _jaxlib_knows(DEVICES_FLAG)
     assert not _jaxlib_knows("--xla_cpu_no_such_flag_in_any_jaxlib")
@@ -76,19 +88,24 @@ def test_configured_process_gets_its_devices_and_the_same_states(tmp_path):
     np.testing.assert_allclose(child["x"], x, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("flags", ["", pytest.param(f"{EXTRA_FLAG}={MOF_OPTION}",
-                                                    marks=pytest.mark.extended)],
-                         ids=["XLA's defaults", "multi-output fusion"])
+@pytest.mark.parametrize("flags", [
+    "", pytest.param(f"{EXTRA_FLAG}={MOF_OPTION}", marks=pytest.mark.extended),
+    host_flags(fused_loops=True, flags="")], ids=["XLA's defaults", "multi-output fusion",
+                                                 "fused loops"])
 def test_the_cli_settings_change_no_state(tmp_path, flags):
-    """The CPU-backend settings of `configure_host` (which the test session uses), and its
-    multi-output fusion, change how XLA compiles, not what it computes: an ensemble and a
-    forward-mode sensitivity in a process with XLA's defaults (or with multi-output fusion
-    on) equal this process's to rounding."""
+    """The CPU-backend settings of `configure_host` (which the test session uses), its
+    multi-output fusion and its fused loops change how XLA compiles, not what it computes:
+    an ensemble and a forward-mode sensitivity in a process with XLA's defaults (or with
+    multi-output fusion, or with the fused loops, where the ensemble's RK4 scan is one
+    kernel) equal this process's to rounding."""
     assert EMITTERS_FLAG in os.environ.get("XLA_FLAGS", "") or not _jaxlib_knows(EMITTERS_FLAG)
-    if flags and not _jaxlib_knows(MOF_OPTION):
-        pytest.skip("this jaxlib has no multi-output fusion on the CPU")
-    child = child_process("from helpers import host_case\nsave(**host_case(sensitivity=True))",
+    for option in (MOF_OPTION, FUSED_LOOPS_OPTION):
+        if option in flags and not _jaxlib_knows(option):
+            pytest.skip(f"this jaxlib has no {option}")
+    child = child_process("from helpers import host_case, hoisted_loop\n"
+                          "save(**host_case(sensitivity=True), hoisted=hoisted_loop())",
                           tmp_path / "child.npz", env_flags=flags)
+    assert bool(child["hoisted"]) == (FUSED_LOOPS_OPTION in flags)
     here = host_case(sensitivity=True)
     assert np.abs(child["J"]).max() > 1e-3  # (the sensitivity is not trivially zero)
     np.testing.assert_allclose(child["x"], here["x"], rtol=1e-12, atol=1e-12)
