@@ -16,9 +16,14 @@
   `python benchmarks/bench_form.py --out FILE`, with XLA's settings of `configure_host` and
   with `--fusion-emitters --multi-output-fusion`;
 - `docs/data/bench-layout.json`: written by `python benchmarks/bench_layout.py --out FILE`;
-- `docs/data/bench-suite-forward-default.json`, `bench-suite-forward-scalar.json`: written by
-  `python benchmarks/run.py --cases window,throughput --out FILE`, the second with
-  `--form scalar --fusion-emitters --multi-output-fusion`.
+- `docs/data/bench-suite-forward-default.json`, `bench-suite-forward-scalar.json`,
+  `bench-suite-forward-fused.json`: written by
+  `python benchmarks/run.py --cases window,throughput --sizes 1e2,1e3,1e4,1e5 --out FILE`, the
+  second with `--form scalar --fusion-emitters --multi-output-fusion`, the third with
+  `--form scalar --multi-output-fusion --fused-loops --scan-stages --chunk-size 128`;
+- `docs/data/bench-suite-derivatives-default.json`, `bench-suite-derivatives-fused.json`:
+  written by `python benchmarks/run.py --cases sensitivities,pem --out FILE`, the second with
+  `--fused-loops`.
 
 Each table says which file and which command its numbers come from. The site's build hook
 (`docs/hooks.py`) puts a table where a page has the line `<!-- generated: NAME -->`;
@@ -49,7 +54,10 @@ BENCH_FORM = DATA / "bench-form.json"
 BENCH_FORM_MOF = DATA / "bench-form-mof-mlir.json"
 BENCH_LAYOUT = DATA / "bench-layout.json"
 SUITE_FORWARD = (DATA / "bench-suite-forward-default.json",
-                 DATA / "bench-suite-forward-scalar.json")
+                 DATA / "bench-suite-forward-scalar.json",
+                 DATA / "bench-suite-forward-fused.json")
+SUITE_FUSED = (DATA / "bench-suite-derivatives-default.json",
+               DATA / "bench-suite-derivatives-fused.json")
 
 
 @cache
@@ -394,10 +402,28 @@ def batch_layout() -> str:
                       _source(BENCH_LAYOUT, m["command"], m["date"])])
 
 
+def _setting(d: dict) -> str:
+    """A suite run's settings in words, read from what it recorded (form, stages, XLA_FLAGS,
+    the command's chunk size)."""
+    flags, argv = d["machine"]["xla_flags"], d["machine"]["command"].split()
+    words = ["scalar form" if d["workload"].get("form") == "scalar" else "array form"]
+    if "xla_cpu_use_fusion_emitters=false" not in flags:
+        words.append("MLIR emitters")
+    if "xla_cpu_use_multi_output_fusion" in flags:
+        words.append("multi-output fusion")
+    if "xla_cpu_small_while_loop_byte_threshold" in flags:
+        words.append("fused loops")
+    if d["workload"].get("scan_stages"):
+        words.append("stages as a loop")
+    if "--chunk-size" in argv:
+        words.append(f"chunks of {argv[argv.index('--chunk-size') + 1]}")
+    return ", ".join(words) if len(words) > 1 else "array form, defaults"
+
+
 def forward_setting() -> str:
-    """The suite's window and throughput against the CasADi C map: the default settings, and
-    the scalar form with XLA's MLIR emitters and multi-output fusion (two runs, back to
-    back; each ratio within its run)."""
+    """The suite's window and throughput against the CasADi C map: the default settings, the
+    scalar form with XLA's MLIR emitters and multi-output fusion, and the scalar form with
+    fused loops (runs back to back; each ratio within its run)."""
     rows = []
     for path in SUITE_FORWARD:
         d = _load(path)
@@ -405,9 +431,7 @@ def forward_setting() -> str:
         ndev = d["machine"]["devices"]
         jt_w = w[f"jaxtruck rk4-scan 0.05, {ndev} device(s)"]
         c_w = w["casadi rk4-c dt 0.05, map 2 threads"]
-        setting = ("scalar form, MLIR emitters, multi-output fusion"
-                   if d["workload"].get("form") == "scalar" else "array form, defaults")
-        rows.append([setting, _ms(jt_w["median_s"]), _ms(c_w["median_s"]),
+        rows.append([_setting(d), _ms(jt_w["median_s"]), _ms(c_w["median_s"]),
                      _g(c_w["median_s"] / jt_w["median_s"], 3),
                      *(_g(r["ratio_jaxtruck_over_casadi"], 3)
                        for r in d["throughput"].values())])
@@ -420,6 +444,29 @@ def forward_setting() -> str:
                       f"{m['devices']} host devices; medians.*",
                       *(_source(p, _load(p)["machine"]["command"], _load(p)["machine"]["date"])
                         for p in SUITE_FORWARD)])
+
+
+def fused_loops() -> str:
+    """Single solves and their derivatives with and without fused loops: the suite's
+    sensitivity and PEM cases (jaxtruck's rows), each setting's own run."""
+    default, fused = (_load(p) for p in SUITE_FUSED)
+    rows = []
+    for case in ("sensitivities", "pem"):
+        for name, a in default[case].items():
+            b = fused[case].get(name)
+            if not name.startswith("jaxtruck") or not isinstance(b, dict):
+                continue
+            rows.append([name.removeprefix("jaxtruck "), _ms(a["median_s"]), _ms(b["median_s"]),
+                         _g(a["median_s"] / b["median_s"], 3), _g(a["compile_s"], 3),
+                         _g(b["compile_s"], 3)])
+    head = ["case", "run [ms]", "fused loops [ms]", "speed-up", "compile [s]",
+            "fused loops, compile [s]"]
+    m = default["machine"]
+    return "\n".join([_table(head, rows), "",
+                      f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}; medians; "
+                      f"the compile column is the first call.*",
+                      *(_source(p, _load(p)["machine"]["command"], _load(p)["machine"]["date"])
+                        for p in SUITE_FUSED)])
 
 
 def learn_apg() -> str:
@@ -648,6 +695,7 @@ TABLES: dict[str, Callable[[], str]] = {
     "vector-field-forms": vector_field_forms,
     "batch-layout": batch_layout,
     "forward-setting": forward_setting,
+    "fused-loops": fused_loops,
     "bench-machine": bench_machine,
     "bench-single-ladder": bench_single_ladder,
     "bench-single-matched": bench_single_matched,

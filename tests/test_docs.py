@@ -67,6 +67,19 @@ def test_every_table_is_made_from_the_committed_json(name):
     assert "docs/data/" in text
 
 
+def test_the_forward_settings_are_named_from_what_each_run_recorded():
+    runs = [tables._load(p) for p in tables.SUITE_FORWARD]
+    labels = [tables._setting(d) for d in runs]
+    assert labels[0] == "array form, defaults" and len(set(labels)) == len(labels)
+    fused = runs[-1]
+    assert "xla_cpu_small_while_loop_byte_threshold" in fused["machine"]["xla_flags"]
+    assert "fused loops" in labels[-1] and "chunks of 128" in labels[-1]
+    assert fused["workload"]["scan_stages"] and "--scan-stages" in fused["machine"]["command"]
+    default, with_fused = (tables._load(p) for p in tables.SUITE_FUSED)
+    assert "small_while_loop" not in default["machine"]["xla_flags"]
+    assert "small_while_loop" in with_fused["machine"]["xla_flags"]
+
+
 def test_the_claims_table_says_where_it_came_from():
     text = tables.make("paper-claims")
     report = tables._load(tables.PAPER)
