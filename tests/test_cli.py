@@ -49,6 +49,21 @@ def test_simulate_writes_npz_with_every_name_and_metadata(tmp_path):
     assert_fits_layout(SIMULATE, out, state=jt.STATE_NAMES, station=STATIONS)
 
 
+def test_fused_loops_reach_the_xla_flags_of_the_commands_that_solve(monkeypatch, capsys):
+    from jaxtruck._host import FUSED_LOOPS_OPTION, _jaxlib_knows
+    from jaxtruck.cli import _configure, parser
+
+    for argv, fused in ((["simulate", "--fused-loops"], True), (["plan", "--fused-loops"], True),
+                        (["simulate"], False)):
+        monkeypatch.setenv("XLA_FLAGS", "")
+        _configure(parser().parse_args(argv))  # (JAX's backend has started: XLA ignores them)
+        assert (FUSED_LOOPS_OPTION in os.environ["XLA_FLAGS"]) == (
+            fused and _jaxlib_knows(FUSED_LOOPS_OPTION)), argv
+    with pytest.raises(SystemExit):  # listing parameters compiles nothing
+        parser().parse_args(["params", "--fused-loops"])
+    assert "--fused-loops" in capsys.readouterr().err
+
+
 def test_bad_override_is_a_clear_error(tmp_path):
     r = _run("simulate", "--set", "trailer.m=-3", "--out", str(tmp_path / "x.npz"))
     assert r.returncode == 2

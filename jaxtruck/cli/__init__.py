@@ -54,13 +54,15 @@ def parser() -> _common.Parser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     for command in COMMANDS:
         command.register(sub)
+    _common.add_host_options(sub)
     return ap
 
 
 def _configure(args) -> None:
     """Before JAX starts its backend: the precision, and the CPU backend's settings (host
     devices for the commands that shard, one per core by default; the model's small dots out
-    of YNNPACK for every command). An XLA_FLAGS set by the user wins."""
+    of YNNPACK for every command; fused loops with --fused-loops). An XLA_FLAGS set by the
+    user wins."""
     import jax
 
     from .._host import cores, host_flags
@@ -71,7 +73,7 @@ def _configure(args) -> None:
         n = cores() if args.devices is None else args.devices
         if n < 1:
             raise _common.UsageError(f"--devices must be an integer >= 1, got {n}")
-    os.environ["XLA_FLAGS"] = host_flags(n)
+    os.environ["XLA_FLAGS"] = host_flags(n, fused_loops=getattr(args, "fused_loops", False))
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):

@@ -78,6 +78,21 @@ def add_devices(p, what: str):
                         f"starts, unless XLA_FLAGS already sets it)")
 
 
+NO_SOLVES = ("bench", "params", "scenarios")  # commands that compile no solve (bench: its own)
+
+
+def add_host_options(sub) -> None:
+    """`--fused-loops` on every command that compiles solves (`configure_host(fused_loops=True)`,
+    set by `jaxtruck.cli._configure`)."""
+    for name, p in sub.choices.items():
+        if name not in NO_SOLVES:
+            p.add_argument("--fused-loops", action="store_true",
+                           help="have XLA compile each solve's step loop into one kernel: "
+                                "solves and their derivatives run several times faster, "
+                                "compiling takes up to about twice as long, so it pays where "
+                                "the same solves run many times (default off)")
+
+
 def add_sampling(p, samples: str):
     """--samples (what each sample is) and --seed."""
     p.add_argument("--samples", type=int, default=100, help=samples)
