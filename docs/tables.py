@@ -17,10 +17,11 @@
   with `--fusion-emitters --multi-output-fusion`;
 - `docs/data/bench-layout.json`: written by `python benchmarks/bench_layout.py --out FILE`;
 - `docs/data/bench-suite-forward-default.json`, `bench-suite-forward-scalar.json`,
-  `bench-suite-forward-fused.json`: written by
+  `bench-suite-forward-fused.json`, `bench-suite-forward-fused-mlir.json`: written by
   `python benchmarks/run.py --cases window,throughput --sizes 1e2,1e3,1e4,1e5 --out FILE`, the
   second with `--form scalar --fusion-emitters --multi-output-fusion`, the third with
-  `--form scalar --multi-output-fusion --fused-loops --scan-stages --chunk-size 128`;
+  `--form scalar --multi-output-fusion --fused-loops --scan-stages --chunk-size 128`, the
+  fourth with `--fusion-emitters` as well;
 - `docs/data/bench-suite-derivatives-default.json`, `bench-suite-derivatives-fused.json`:
   written by `python benchmarks/run.py --cases sensitivities,pem --out FILE`, the second with
   `--fused-loops`.
@@ -55,7 +56,8 @@ BENCH_FORM_MOF = DATA / "bench-form-mof-mlir.json"
 BENCH_LAYOUT = DATA / "bench-layout.json"
 SUITE_FORWARD = (DATA / "bench-suite-forward-default.json",
                  DATA / "bench-suite-forward-scalar.json",
-                 DATA / "bench-suite-forward-fused.json")
+                 DATA / "bench-suite-forward-fused.json",
+                 DATA / "bench-suite-forward-fused-mlir.json")
 SUITE_FUSED = (DATA / "bench-suite-derivatives-default.json",
                DATA / "bench-suite-derivatives-fused.json")
 
@@ -423,7 +425,7 @@ def _setting(d: dict) -> str:
 def forward_setting() -> str:
     """The suite's window and throughput against the CasADi C map: the default settings, the
     scalar form with XLA's MLIR emitters and multi-output fusion, and the scalar form with
-    fused loops (runs back to back; each ratio within its run)."""
+    fused loops, with either emitters (one run each; each ratio within its run)."""
     rows = []
     for path in SUITE_FORWARD:
         d = _load(path)
