@@ -422,6 +422,12 @@ def _setting(d: dict) -> str:
     return ", ".join(words) if len(words) > 1 else "array form, defaults"
 
 
+def _run_sources(paths) -> list[str]:
+    """The source line of each suite run, from the command and date it recorded."""
+    return [_source(p, _load(p)["machine"]["command"], _load(p)["machine"]["date"])
+            for p in paths]
+
+
 def forward_setting() -> str:
     """The suite's window and throughput against the CasADi C map: the default settings, the
     scalar form with XLA's MLIR emitters and multi-output fusion, and the scalar form with
@@ -444,8 +450,7 @@ def forward_setting() -> str:
     return "\n".join([_table(head, rows), "",
                       f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}, "
                       f"{m['devices']} host devices; medians.*",
-                      *(_source(p, _load(p)["machine"]["command"], _load(p)["machine"]["date"])
-                        for p in SUITE_FORWARD)])
+                      *_run_sources(SUITE_FORWARD)])
 
 
 def fused_loops() -> str:
@@ -467,8 +472,7 @@ def fused_loops() -> str:
     return "\n".join([_table(head, rows), "",
                       f"*{m['processor']}, {m['cpu_count']} cores, {m['dtype']}; medians; "
                       f"the compile column is the first call.*",
-                      *(_source(p, _load(p)["machine"]["command"], _load(p)["machine"]["date"])
-                        for p in SUITE_FUSED)])
+                      *_run_sources(SUITE_FUSED)])
 
 
 def learn_apg() -> str:

@@ -12,6 +12,7 @@ from jaxtruck._host import (
     DEVICES_FLAG,
     EMITTERS_FLAG,
     EXTRA_FLAG,
+    FUSED_LOOP_BYTES,
     FUSED_LOOPS_OPTION,
     MOF_OPTION,
     YNN_FLAG,
@@ -90,8 +91,8 @@ def test_configured_process_gets_its_devices_and_the_same_states(tmp_path):
 
 @pytest.mark.parametrize("flags", [
     "", pytest.param(f"{EXTRA_FLAG}={MOF_OPTION}", marks=pytest.mark.extended),
-    host_flags(fused_loops=True, flags="")], ids=["XLA's defaults", "multi-output fusion",
-                                                 "fused loops"])
+    host_flags(flags=f"{EXTRA_FLAG}={FUSED_LOOPS_OPTION}={FUSED_LOOP_BYTES}")],
+    ids=["XLA's defaults", "multi-output fusion", "fused loops"])
 def test_the_cli_settings_change_no_state(tmp_path, flags):
     """The CPU-backend settings of `configure_host` (which the test session uses), its
     multi-output fusion and its fused loops change how XLA compiles, not what it computes:
